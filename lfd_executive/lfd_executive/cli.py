@@ -1,0 +1,78 @@
+"""``lfd``: the project's command line (installed as ``.venv/bin/lfd`` by the set-up).
+
+Each subcommand lives in the package it belongs to; this module only dispatches, importing the
+subcommand's module when it is used so that ``lfd --help`` stays fast.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import pathlib
+import subprocess
+import sys
+
+# name -> (module with add_arguments(parser) and run(args) -> int, one-line help)
+SUBCOMMANDS = {
+    "demo": ("lfd_executive.demo", "the main job: learn pick-and-place from the shipped bags, replay it in new configurations, write a report"),
+    "learn": ("lfd_executive.learn_cli", "learn a task from bags: segmentation -> frames -> DMPs -> FSA, written as a model directory"),
+    "segment": ("lfd_segmentation.cli", "segment demonstrations (bags or .npz) with the BP-AR-HMM"),
+    "frames": ("lfd_frames.cli", "detect the coordinate frame of every segment"),
+    "fsa": ("lfd_fsa.cli", "build the task FSA (with semantic splitting) and draw it"),
+    "record": ("lfd_sim_bridge.record_cli", "record demonstrations with the simulated PR2 and its scripted teacher into bags"),
+    "bag": ("lfd_sim_bridge.bag_cli", "inspect, check and repair demonstration bags"),
+}
+
+
+def _root() -> pathlib.Path:
+    return pathlib.Path(os.environ.get("LFD_ROOT") or pathlib.Path(__file__).resolve().parents[2])
+
+
+def _run_tests(args: argparse.Namespace) -> int:
+    """Run the whole test suite (pytest) from the repository root."""
+    cmd = [sys.executable, "-m", "pytest", *args.pytest_args]
+    return subprocess.call(cmd, cwd=str(_root()))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="lfd",
+        description="lfd: learning multi-step manipulation tasks from unstructured demonstrations "
+                    "(Niekum 2013) on ROS 2 Jazzy.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    t = sub.add_parser("test", help="run the whole test suite (extra arguments go to pytest)")
+    t.add_argument("pytest_args", nargs=argparse.REMAINDER, help="arguments for pytest")
+    t.set_defaults(func=_run_tests)
+    for name, (module, help_text) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_text, add_help=False)
+        p.set_defaults(module=module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if not argv:
+        parser.print_help()
+        return 0
+    ns, rest = parser.parse_known_args(argv[:1])
+    if getattr(ns, "func", None) is not None:
+        return parser.parse_args(argv).func(parser.parse_args(argv))
+    if getattr(ns, "module", None) is None:
+        parser.parse_args(argv)  # prints usage / help and exits
+        return 0
+    try:
+        module = importlib.import_module(ns.module)
+    except ModuleNotFoundError as exc:
+        if exc.name and ns.module.startswith(exc.name):
+            print(f"lfd {argv[0]}: not available yet in this version (module {ns.module} is missing)", file=sys.stderr)
+            return 2
+        raise
+    sub = argparse.ArgumentParser(prog=f"lfd {argv[0]}", description=SUBCOMMANDS[argv[0]][1])
+    module.add_arguments(sub)
+    return int(module.run(sub.parse_args(argv[1:])) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

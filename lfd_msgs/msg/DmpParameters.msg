@@ -1,0 +1,15 @@
+# A learned discrete DMP over end-effector position, orientation (unit quaternion) and gripper
+# (thesis eqs. 4.1-4.4; quaternion part after Ude et al. 2014). Cf. dmp/DMPData.
+string basis                     # "fourier" (thesis) or "rbf"
+uint32 num_bases                 # basis functions per forcing dimension
+float64 k_gain                   # spring constant K
+float64 d_gain                   # damping constant D (critical: 2*sqrt(K))
+float64 alpha                    # canonical-system constant: tau*ds/dt = -alpha*s
+float64 tau                      # temporal scaling of the demonstration (seconds)
+uint32 forcing_dimensions        # rows of weights: 3 position + 3 orientation + 1 gripper = 7
+float64[] weights                # forcing-term weights, row-major forcing_dimensions x num_bases
+geometry_msgs/Pose start_pose    # x0 of the demonstration (torso frame)
+geometry_msgs/Pose goal_pose     # g of the demonstration (its final pose)
+float64 start_gripper            # gripper opening at the start (m)
+float64 goal_gripper             # gripper opening at the end (m)
+float64 demo_duration            # duration T of the demonstration (s)

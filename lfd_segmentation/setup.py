@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'lfd_segmentation'
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="lfd maintainers",
+    maintainer_email="maintainers@lfd.dev",
+    description='BP-AR-HMM segmentation of demonstrations into motion categories (Niekum 2013 Ch. 4.4.2, 5.3.1): core library, ROS service/action node and command line.',
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            'segmentation_node = lfd_segmentation.node:main',
+        ],
+    },
+)
