@@ -518,15 +518,17 @@ def rebuild_metadata(path: str | os.PathLike, custom_data: dict[str, str] | None
             "recovered": not complete, "message_count": len(msgs)}
 
 
-def finalize_bag(path: str | os.PathLike, compress: bool = True) -> pathlib.Path:
+def finalize_bag(path: str | os.PathLike, compress: bool = True,
+                 extra: Iterable[tuple[str, Any, int]] = (), custom_data: dict[str, str] | None = None) -> pathlib.Path:
     """Rewrite a bag in place as an indexed, chunked MCAP (zstd chunks with ``compress``).
 
-    Messages and ``custom_data`` are kept as they are. The new .mcap is built beside the bag and
+    Messages and ``custom_data`` are kept as they are; ``extra`` ``(topic, msg, t_ns)`` messages
+    (rclpy or rosbags objects) are added and ``custom_data`` entries updated. The new .mcap is built beside the bag and
     moved over the old one with an atomic rename, then metadata.yaml is replaced atomically, so
     a crash at any point leaves a readable bag.
     """
     p = pathlib.Path(path)
-    custom = bag_custom_data(p)
+    custom = {**bag_custom_data(p), **{str(k): str(v) for k, v in (custom_data or {}).items()}}
     files = _mcap_files(p)
     msgs, complete = scan_mcap(files[0])
     if not complete or len(files) != 1:
@@ -546,6 +548,11 @@ def finalize_bag(path: str | os.PathLike, compress: bool = True) -> pathlib.Path
         if (topic, msgtype) not in conns:
             conns[(topic, msgtype)] = writer.add_connection(topic, msgtype, typestore=store)
         writer.write(conns[(topic, msgtype)], t, raw)
+    for topic, msg, t in extra:
+        obj = msg if hasattr(msg, "__msgtype__") else rclpy_to_rosbags(msg)
+        if (topic, obj.__msgtype__) not in conns:
+            conns[(topic, obj.__msgtype__)] = writer.add_connection(topic, obj.__msgtype__, typestore=store)
+        writer.write(conns[(topic, obj.__msgtype__)], int(t), store.serialize_cdr(obj, obj.__msgtype__))
     writer.close()
     target = p / f"{p.name}.mcap"
     os.replace(tmp_dir / f"{tmp_dir.name}.mcap", target.with_name(target.name + ".tmp"))
@@ -585,6 +592,8 @@ def iter_messages(path: str | os.PathLike, topics: Iterable[str] | None = None) 
     try:
         wanted = set(topics) if topics is not None else None
         conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        if not conns:  # rosbags reads every topic when given no connections
+            return
         store = typestore()
         for conn, t_ns, raw in reader.messages(connections=conns):
             try:

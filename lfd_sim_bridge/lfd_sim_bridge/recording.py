@@ -138,6 +138,23 @@ class RecorderKinematics:
     fk: Callable[[int, np.ndarray], np.ndarray]
     gripper_joint_names: Sequence[str]
     gripper_opening: Callable[[int, float], float] = lambda arm, position: float(position)
+    fk_batched: bool = False   # fk(arm, q (N, 7)) -> (N, 7) in one call
+
+
+GRIPPER_JOINTS = ("l_gripper_joint", "r_gripper_joint")
+
+
+def pr2_recorder_kinematics() -> RecorderKinematics:
+    """The simulated (and real) PR2: Pinocchio FK of :mod:`lfd_sim_bridge.kinematics`.
+
+    The gripper opening is the ``l_gripper_joint`` / ``r_gripper_joint`` position in metres,
+    as the real PR2 reports it in ``/joint_states`` (and as the sim bridge publishes it).
+    """
+    from lfd_sim_bridge.kinematics import Pr2Kinematics
+
+    kin = Pr2Kinematics()
+    return RecorderKinematics([kin.arm_joint_names(ARM_LEFT), kin.arm_joint_names(ARM_RIGHT)],
+                              kin.fk, list(GRIPPER_JOINTS), fk_batched=True)
 
 
 # -- steps of the pipeline --------------------------------------------------------------------
@@ -251,7 +268,10 @@ def build_demonstration(demo_id: str, task_name: str, joints: JointLog, fiducial
             if missing:
                 raise DataError(f"joint states lack the {('left', 'right')[arm]} arm joints {missing}")
             qa = q[:, [index[n] for n in arm_names]]
-            fk = np.array([np.asarray(kinematics.fk(arm, qa[t]), dtype=float).reshape(7) for t in range(len(grid))])
+            if kinematics.fk_batched:
+                fk = np.asarray(kinematics.fk(arm, qa), dtype=float).reshape(len(grid), 7)
+            else:
+                fk = np.array([np.asarray(kinematics.fk(arm, qa[t]), dtype=float).reshape(7) for t in range(len(grid))])
             poses.append(smooth_poses(fk, smoothing))
             gname = kinematics.gripper_joint_names[arm]
             if gname not in index:
@@ -304,3 +324,39 @@ def logs_from_messages(messages) -> tuple[JointLog, FiducialLog, ArmLog]:
         elif topic == ACTIVE_ARM_TOPIC:
             arms.append(t_ns, int(msg.data))
     return joints, fiducials, arms
+
+
+# -- bags without (or with a lost) processed demonstration ------------------------------------
+# metadata.yaml custom_data keys the recorder writes at start (strings), used to re-derive.
+PARAM_KEYS = ("lfd.demo_id", "lfd.task_name", "lfd.rate_hz", "lfd.smoothing", "lfd.initial_arm",
+              "lfd.start_ns", "lfd.is_correction", "lfd.object_ids")
+
+
+def derive_demonstration(bag_path, kinematics: RecorderKinematics | None = None,
+                         params: dict[str, str] | None = None) -> "Demonstration":
+    """Re-derive the processed demonstration from a bag's raw topics.
+
+    Parameters come from the bag's ``custom_data`` (written by the recorder when it started;
+    see :data:`PARAM_KEYS`), overridden by ``params``; the end of the recording is the last
+    joint state. This is how ``lfd bag repair`` completes a bag whose recorder was killed, and a
+    way to learn from a bag recorded by plain ``ros2 bag record`` of the same topics.
+    """
+    import pathlib
+
+    from lfd_data import bags
+
+    p = pathlib.Path(bag_path)
+    info = bags.bag_custom_data(p)
+    info.update(params or {})
+    joints, fiducials, arms = logs_from_messages(bags.iter_messages(p, [JOINT_STATES_TOPIC, FIDUCIALS_TOPIC, ACTIVE_ARM_TOPIC]))
+    if len(joints) == 0:
+        raise DataError(f"bag {p} has no {JOINT_STATES_TOPIC} messages to derive a demonstration from")
+    t_raw, _ = joints.arrays()
+    start = int(info.get("lfd.start_ns", t_raw[0]))
+    ids = [o for o in info.get("lfd.object_ids", "").split(",") if o] or None
+    return build_demonstration(
+        info.get("lfd.demo_id") or p.name, info.get("lfd.task_name", ""), joints, fiducials, arms,
+        kinematics or pr2_recorder_kinematics(), start_ns=start, end_ns=int(t_raw[-1]),
+        initial_arm=int(info.get("lfd.initial_arm", ARM_LEFT)), object_ids=ids,
+        rate_hz=float(info.get("lfd.rate_hz", 10.0)), smoothing=info.get("lfd.smoothing", "savgol"),
+        is_correction=info.get("lfd.is_correction", "false").lower() == "true", source_bag=str(p))
