@@ -1,0 +1,112 @@
+"""Start node executables as separate processes, exactly what ``ros2 run <pkg> <exe>`` starts.
+
+Used by the main job (``lfd demo``) to bring the graph up and by the test harness. The executable
+is looked up like ``ros2 run`` does: ``<prefix>/lib/<package>/<executable>`` for each prefix of
+AMENT_PREFIX_PATH. Each process runs in its own process group (``ros2 run`` forwards no signals,
+so we signal the group) and logs to a file.
+"""
+from __future__ import annotations
+
+import os
+import pathlib
+import signal
+import subprocess
+import tempfile
+import time
+
+
+def find_executable(package: str, executable: str) -> pathlib.Path:
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        path = pathlib.Path(prefix) / "lib" / package / executable
+        if prefix and path.is_file() and os.access(path, os.X_OK):
+            return path
+    raise FileNotFoundError(f"no executable {executable!r} of package {package!r} on AMENT_PREFIX_PATH "
+                            "(is the workspace built and its overlay applied?)")
+
+
+def param_literal(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(param_literal(x) for x in v) + "]"
+    if isinstance(v, str):
+        return v if v else "''"
+    return repr(v)
+
+
+class NodeProcess:
+    """One node executable running in its own process group, logging to a file."""
+
+    def __init__(self, package: str, executable: str, *ros_args: str, parameters: dict | None = None,
+                 env: dict | None = None, log_dir: str | os.PathLike | None = None, cwd: str | None = None) -> None:
+        self.package, self.executable = package, executable
+        self.path = find_executable(package, executable)
+        args = [str(self.path)]
+        if parameters or ros_args:
+            args += ["--ros-args", *ros_args]
+            for k, v in (parameters or {}).items():
+                args += ["-p", f"{k}:={param_literal(v)}"]
+        self.args = args
+        if log_dir is not None:
+            pathlib.Path(log_dir).mkdir(parents=True, exist_ok=True)
+            self.log_path = pathlib.Path(log_dir) / f"{executable}.log"
+            self.log = open(self.log_path, "w")
+        else:
+            self.log = tempfile.NamedTemporaryFile(prefix=f"{executable}-", suffix=".log", delete=False, mode="w")
+            self.log_path = pathlib.Path(self.log.name)
+        self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT, env=dict(env or os.environ),
+                                     start_new_session=True, cwd=cwd)
+
+    def output(self) -> str:
+        self.log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def wait_for(self, node, services=(), actions=(), topics=(), timeout: float = 30.0) -> None:
+        """Block until the named services/actions/topics are discoverable from ``node`` (an rclpy Node)."""
+        import rclpy
+
+        deadline = time.monotonic() + timeout
+        missing: list[str] = []
+        while time.monotonic() < deadline:
+            if not self.alive():
+                raise RuntimeError(f"{self.executable} exited with {self.proc.returncode}:\n{self.output()[-4000:]}")
+            names = {n for n, _ in node.get_service_names_and_types()}
+            topic_names = {n for n, _ in node.get_topic_names_and_types()}
+            missing = [s for s in services if s not in names]
+            missing += [a for a in actions if f"{a}/_action/send_goal" not in names]
+            missing += [t for t in topics if t not in topic_names]
+            if not missing:
+                return
+            rclpy.spin_once(node, timeout_sec=0.1)
+        raise TimeoutError(f"{self.executable}: {missing} did not appear in {timeout:.0f} s:\n{self.output()[-4000:]}")
+
+    def stop(self, timeout: float = 10.0) -> int:
+        """SIGINT to the process group, then SIGKILL if it does not end within ``timeout``."""
+        if self.alive():
+            try:
+                os.killpg(self.proc.pid, signal.SIGINT)
+                self.proc.wait(timeout=timeout)
+            except (subprocess.TimeoutExpired, ProcessLookupError):
+                try:
+                    os.killpg(self.proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.proc.wait()
+        self.log.close() if not self.log.closed else None
+        return self.proc.returncode
+
+
+def call_service(node, client, request, timeout: float = 60.0):
+    """Call a service and wait for the answer, spinning ``node`` (a single-threaded caller)."""
+    import rclpy
+
+    if not client.wait_for_service(timeout_sec=min(timeout, 30.0)):
+        raise TimeoutError(f"service {client.srv_name} not available")
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    if not future.done():
+        raise TimeoutError(f"service {client.srv_name} did not answer in {timeout:.0f} s")
+    return future.result()
