@@ -37,7 +37,10 @@ def test_a_node_process_answers_over_dds(ros_node, start_node):
     # Each motion category is seen once: no cluster can form, so every segment gets 'none' (thesis 4.4.3).
     assert [s.coordinate_frame for d in res.segmentation.demos for s in d.segments] == ["none", "none"]
 
-    bad = call_service(ros_node, client, DetectFrames.Request(segmentation=segmentation_to_msg(seg)))
-    assert not bad.success and "smoke" in bad.message
+    other = _demo()
+    other.demo_id = "other"
+    bad = call_service(ros_node, client, DetectFrames.Request(demonstrations=[demonstration_to_msg(other)],
+                                                              segmentation=segmentation_to_msg(seg)))
+    assert not bad.success and "smoke" in bad.message, bad.message
     assert proc.alive(), "a bad request must not take the node down"
     assert proc.stop() in (0, -2), proc.output()

@@ -58,7 +58,8 @@ class NodeProcess:
                                      start_new_session=True, cwd=cwd)
 
     def output(self) -> str:
-        self.log.flush()
+        if not self.log.closed:
+            self.log.flush()
         return self.log_path.read_text(errors="replace")
 
     def alive(self) -> bool:
@@ -95,7 +96,8 @@ class NodeProcess:
                 except ProcessLookupError:
                     pass
                 self.proc.wait()
-        self.log.close() if not self.log.closed else None
+        if not self.log.closed:
+            self.log.close()
         return self.proc.returncode
 
 
