@@ -308,16 +308,21 @@ class JournalBagWriter:
         self.refresh_metadata()
         return self
 
-    def close(self, finalize: bool = True, compress: bool = True) -> pathlib.Path:
-        """Mark the bag complete; with ``finalize`` rewrite it indexed (and zstd-compressed)."""
+    def close(self, finalize: bool = True, compress: bool = True, mark_complete: bool = True) -> pathlib.Path:
+        """Mark the bag complete; with ``finalize`` rewrite it indexed (and zstd-compressed).
+
+        ``mark_complete=False`` only flushes and closes the file, leaving ``lfd.state`` at
+        ``recording`` (for a recording cut short: ``lfd bag repair`` completes it).
+        """
         if self._fd is None:
             return self.path
-        self.custom[STATE_KEY] = STATE_COMPLETE
+        if mark_complete:
+            self.custom[STATE_KEY] = STATE_COMPLETE
         os.fsync(self._fd)
         os.close(self._fd)
         self._fd = None
         self.refresh_metadata()
-        if finalize:
+        if finalize and mark_complete:
             finalize_bag(self.path, compress=compress)
         return self.path
 

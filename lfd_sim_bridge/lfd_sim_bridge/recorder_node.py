@@ -1,0 +1,272 @@
+"""``demo_recorder_node``: records demonstrations into crash-safe rosbag2 MCAP bags (thesis Ch. 5.3.1).
+
+Subscribes ``/joint_states`` (sensor_msgs/JointState), ``/fiducials`` (lfd_msgs/ObjectPoseArray)
+and ``/lfd/active_arm`` (std_msgs/UInt8). Services:
+
+- ``/lfd/start_recording`` (lfd_msgs/srv/StartRecording): refused (``success=False`` and why)
+  while a recording runs, before any joint state arrived, or until every required object (the
+  request's ``required_objects``, else the ``required_objects`` parameter) has been seen on
+  ``/fiducials``; refused too if the bag exists (never overwritten) or the demo id was used.
+  Opens a :class:`lfd_data.bags.JournalBagWriter` and writes, as they arrive, every raw
+  ``/joint_states``, ``/fiducials`` and ``/lfd/active_arm`` message (plus, first, the latest
+  ``/fiducials`` sighting of each object from before the start, which the demonstration uses
+  until the object is seen again): a crash of this process leaves a readable bag that
+  ``lfd bag repair`` completes.
+- ``/lfd/stop_recording`` (lfd_msgs/srv/StopRecording): builds the processed demonstration with
+  :func:`lfd_sim_bridge.recording.build_demonstration` (FK of both arms, resampled to
+  ``rate_hz``, smoothed with ``smoothing``, last observed object poses, active arm and its
+  switches), appends it on ``/lfd/demonstration`` (lfd_msgs/Demonstration), and closes the bag
+  (indexed, zstd-compressed).
+
+Time: everything is stamped in the robot's clock, taken from the messages themselves (joint
+state and fiducial header stamps: sim time with the sim bridge); bag time = header stamp, and
+for the header-less ``/lfd/active_arm`` the stamp of the latest joint state. The recording spans
+the latest joint state at start to the latest at stop.
+
+Parameters: ``bag_dir`` (where generated bag paths go), ``rate_hz`` (10), ``smoothing``
+("savgol" | "moving_average" | "none"), ``required_objects`` (string list),
+``raw_joint_state_hz`` (0 = record every raw joint state; else at most this rate, to keep
+bags small; the demonstration is always built from every joint state received).
+"""
+from __future__ import annotations
+
+import pathlib
+import re
+import threading
+import time
+
+import rclpy
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt8
+
+from lfd_data import DataError, bags
+from lfd_data.conversions import time_from_msg
+from lfd_msgs.msg import ObjectPoseArray
+from lfd_msgs.srv import StartRecording, StopRecording
+from lfd_sim_bridge import recording as rec
+
+
+class DemoRecorderNode(Node):
+    def __init__(self) -> None:
+        super().__init__("demo_recorder")
+        self.bag_dir = pathlib.Path(self.declare_parameter("bag_dir", "recordings").value).expanduser()
+        self.rate_hz = float(self.declare_parameter("rate_hz", 10.0).value)
+        self.smoothing = str(self.declare_parameter("smoothing", "savgol").value)
+        self.required_objects = [str(x) for x in self.declare_parameter("required_objects", [""]).value if x]
+        self.raw_joint_state_hz = float(self.declare_parameter("raw_joint_state_hz", 0.0).value)
+        if self.smoothing not in rec.SMOOTHING_METHODS:
+            raise DataError(f"parameter smoothing={self.smoothing!r}; expected one of {rec.SMOOTHING_METHODS}")
+        self.kinematics = rec.pr2_recorder_kinematics()
+
+        self._lock = threading.Lock()
+        self._latest_js_ns: int | None = None
+        self._sightings: dict[str, tuple[int, object]] = {}   # object id -> (stamp, ObjectPose) before/while recording
+        self._writer: bags.JournalBagWriter | None = None
+        self._session: dict | None = None
+        self._used_ids: set[str] = set()
+        self._last_bag_ns = 0
+        self._last_raw_js_ns = -(2**62)
+
+        topics = MutuallyExclusiveCallbackGroup()
+        services = MutuallyExclusiveCallbackGroup()
+        qos = QoSProfile(depth=200)
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, qos, callback_group=topics)
+        self.create_subscription(ObjectPoseArray, "/fiducials", self._on_fiducials, qos, callback_group=topics)
+        self.create_subscription(UInt8, "/lfd/active_arm", self._on_active_arm, qos, callback_group=topics)
+        self.create_service(StartRecording, "/lfd/start_recording", self._start, callback_group=services)
+        self.create_service(StopRecording, "/lfd/stop_recording", self._stop, callback_group=services)
+        self.get_logger().info(f"demo recorder ready: bags under {self.bag_dir}, {self.rate_hz:g} Hz, smoothing {self.smoothing}")
+
+    # -- raw topics -------------------------------------------------------------------------
+    def _bag_write(self, topic: str, msg, t_ns: int) -> int:
+        """Write to the open bag now (bag time never decreases); returns the bag time used."""
+        t = max(int(t_ns), self._last_bag_ns)
+        try:
+            self._writer.write(topic, msg, t)
+            self._last_bag_ns = t
+        except (DataError, OSError) as exc:
+            self.get_logger().error(f"cannot write {topic} to {self._writer.path}: {exc}")
+        return t
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        t = time_from_msg(msg.header.stamp)
+        with self._lock:
+            self._latest_js_ns = t
+            if self._session is None:
+                return
+            try:
+                self._session["joints"].append(t, msg.name, msg.position)
+            except DataError as exc:
+                self.get_logger().warning(f"ignoring a joint state: {exc}", throttle_duration_sec=5.0)
+                return
+            if self.raw_joint_state_hz <= 0 or t - self._last_raw_js_ns >= 1e9 / self.raw_joint_state_hz - 1e5:
+                self._last_raw_js_ns = t
+                self._bag_write("/joint_states", msg, t)
+
+    def _on_fiducials(self, msg: ObjectPoseArray) -> None:
+        t = time_from_msg(msg.header.stamp)
+        with self._lock:
+            for o in msg.objects:
+                self._sightings[o.object_id] = (t, o)
+            if self._session is None:
+                return
+            for o in msg.objects:
+                p = o.pose.pose
+                self._session["fiducials"].append(t, o.object_id, o.marker_id, [
+                    p.position.x, p.position.y, p.position.z, p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w])
+            self._bag_write("/fiducials", msg, t)
+
+    def _on_active_arm(self, msg: UInt8) -> None:
+        with self._lock:
+            if self._session is None:
+                return
+            if msg.data not in (0, 1):
+                self.get_logger().warning(f"ignoring active arm {msg.data} (expected 0=left or 1=right)")
+                return
+            # The event's time is its bag time (the header-less message is re-read that way).
+            t = self._bag_write("/lfd/active_arm", msg, self._latest_js_ns or 0)
+            self._session["arms"].append(t, int(msg.data))
+
+    # -- services ---------------------------------------------------------------------------
+    def _new_demo_id(self, task: str) -> str:
+        base = re.sub(r"[^A-Za-z0-9_]+", "_", task or "demo").strip("_") or "demo"
+        stamp = time.strftime("%Y%m%d_%H%M%S")
+        k = 1
+        while True:
+            cand = f"{base}_{stamp}_{k:02d}"
+            if cand not in self._used_ids and not (self.bag_dir / cand).exists():
+                return cand
+            k += 1
+
+    def _start(self, request: StartRecording.Request, response: StartRecording.Response):
+        with self._lock:
+            response.success = False
+            if self._session is not None:
+                response.message = f"already recording {self._session['demo_id']!r} into {self._writer.path}; stop it first"
+                return response
+            if self._latest_js_ns is None:
+                response.message = "no /joint_states received yet; is the robot (sim_bridge_node) running?"
+                return response
+            if request.active_arm not in (0, 1):
+                response.message = f"active_arm must be 0 (left) or 1 (right), got {request.active_arm}"
+                return response
+            required = [o for o in request.required_objects if o] or self.required_objects
+            missing = [o for o in required if o not in self._sightings]
+            if missing:
+                response.message = (f"not starting: task objects {missing} have not been seen on /fiducials yet "
+                                    f"(seen: {sorted(self._sightings)})")
+                return response
+            demo_id = request.demo_id or self._new_demo_id(request.task_name)
+            if demo_id in self._used_ids:
+                response.message = f"demonstration id {demo_id!r} was already recorded by this recorder"
+                return response
+            path = pathlib.Path(request.bag_path).expanduser() if request.bag_path else self.bag_dir / demo_id
+            if path.exists():
+                response.message = f"bag {path} exists already; lfd never overwrites recorded data"
+                return response
+            start_ns = self._latest_js_ns
+            object_ids = required or sorted(self._sightings)
+            custom = {"lfd.demo_id": demo_id, "lfd.task_name": request.task_name, "lfd.rate_hz": repr(self.rate_hz),
+                      "lfd.smoothing": self.smoothing, "lfd.initial_arm": str(int(request.active_arm)),
+                      "lfd.start_ns": str(start_ns), "lfd.is_correction": str(bool(request.is_correction)).lower(),
+                      "lfd.object_ids": ",".join(object_ids)}
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                writer = bags.JournalBagWriter(path, custom_data=custom).open()
+            except (DataError, OSError) as exc:
+                response.message = f"cannot create bag {path}: {exc}"
+                return response
+            self._writer = writer
+            self._last_bag_ns = 0
+            self._last_raw_js_ns = -(2**62)
+            session = {"demo_id": demo_id, "task": request.task_name, "start_ns": start_ns, "object_ids": object_ids,
+                       "initial_arm": int(request.active_arm), "is_correction": bool(request.is_correction),
+                       "joints": rec.JointLog(), "fiducials": rec.FiducialLog(), "arms": rec.ArmLog(), "path": path}
+            # The latest sighting of every object so far goes in first (header keeps its stamp).
+            for oid in object_ids:
+                t, o = self._sightings[oid]
+                p = o.pose.pose
+                session["fiducials"].append(t, oid, o.marker_id, [p.position.x, p.position.y, p.position.z, p.orientation.x,
+                                                                  p.orientation.y, p.orientation.z, p.orientation.w])
+                msg = ObjectPoseArray(objects=[o])
+                msg.header.frame_id = o.pose.header.frame_id or "torso"
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, 1_000_000_000)
+                self._writer.write("/fiducials", msg, start_ns)
+            self._last_bag_ns = start_ns
+            self._session = session
+            self._used_ids.add(demo_id)
+            response.success, response.bag_path = True, str(path)
+            response.message = f"recording {demo_id!r} into {path}"
+            self.get_logger().info(response.message)
+            return response
+
+    def _stop(self, request: StopRecording.Request, response: StopRecording.Response):
+        with self._lock:
+            session, writer = self._session, self._writer
+            self._session, self._writer = None, None
+            end_ns = self._latest_js_ns
+        response.success = False
+        if session is None:
+            response.message = "not recording"
+            return response
+        response.bag_path, response.demo_id = str(session["path"]), session["demo_id"]
+        try:
+            demo = rec.build_demonstration(
+                session["demo_id"], session["task"], session["joints"], session["fiducials"], session["arms"],
+                self.kinematics, start_ns=session["start_ns"], end_ns=end_ns, initial_arm=session["initial_arm"],
+                object_ids=session["object_ids"], rate_hz=self.rate_hz, smoothing=self.smoothing,
+                is_correction=session["is_correction"], source_bag=str(session["path"]))
+        except DataError as exc:
+            writer.set_custom("lfd.error", str(exc))
+            writer.close()
+            response.message = f"{exc}; the raw topics are kept in {session['path']}"
+            self.get_logger().error(response.message)
+            return response
+        try:
+            writer.write_demonstration(demo, timestamp_ns=max(self._last_bag_ns, end_ns))
+            writer.close()
+        except (DataError, OSError) as exc:
+            response.message = f"cannot finish bag {session['path']}: {exc} (run `lfd bag repair {session['path']}`)"
+            self.get_logger().error(response.message)
+            return response
+        response.success, response.num_steps = True, demo.num_steps
+        response.message = (f"recorded {demo.demo_id!r}: {demo.num_steps} steps ({demo.duration:.1f} s), "
+                            f"{len(demo.arm_switches)} arm switches, into {session['path']}")
+        self.get_logger().info(response.message)
+        return response
+
+    def shutdown(self) -> None:
+        """On SIGINT while recording: keep what was recorded, closed as a raw-only bag."""
+        with self._lock:
+            if self._writer is not None:
+                self._writer.set_custom("lfd.error", "recorder shut down while recording")
+                self._writer.close(finalize=False, mark_complete=False)  # `lfd bag repair` completes it
+                self.get_logger().warning(f"shut down while recording; raw topics kept in {self._writer.path}")
+                self._writer, self._session = None, None
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = DemoRecorderNode()
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except DataError as exc:
+        print(f"demo_recorder_node: {exc}")
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

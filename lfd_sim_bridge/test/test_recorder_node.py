@@ -1,0 +1,175 @@
+"""demo_recorder_node as a separate process over DDS, fed by a synthetic robot from the test:
+start/stop services, refusals, the processed demonstration in the bag equals the one re-derived
+from the bag's raw topics, and a SIGKILL of the recorder leaves a bag that `lfd bag repair` completes."""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from harness import call_service
+from lfd_data import bags
+
+pytestmark = pytest.mark.integration
+S = 1_000_000_000
+
+
+class FakeRobot:
+    """Publishes PR2 /joint_states at 50 Hz (robot time from 100 s) and /fiducials at 10 Hz."""
+
+    def __init__(self, node, objects=("red_block",)):
+        from lfd_msgs.msg import ObjectPoseArray
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import UInt8
+
+        from lfd_sim_bridge.recording import GRIPPER_JOINTS, pr2_recorder_kinematics
+
+        kin = pr2_recorder_kinematics()
+        self.names = list(kin.arm_joint_names[0]) + list(kin.arm_joint_names[1]) + list(GRIPPER_JOINTS)
+        self.js_pub = node.create_publisher(JointState, "/joint_states", 50)
+        self.fid_pub = node.create_publisher(ObjectPoseArray, "/fiducials", 10)
+        self.arm_pub = node.create_publisher(UInt8, "/lfd/active_arm", 10)
+        self.objects = list(objects)
+        self.publish_fiducials = False
+        self.k = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def stamp(self, k):
+        return 100 * S + k * 20_000_000
+
+    def q(self, k):
+        return [0.1 + 0.004 * k * (j % 4 == 0) for j in range(14)] + [0.08 - 0.0001 * k, 0.03]
+
+    def _run(self):
+        from lfd_msgs.msg import ObjectPose, ObjectPoseArray
+        from sensor_msgs.msg import JointState
+
+        while not self._stop.is_set():
+            t = self.stamp(self.k)
+            js = JointState(name=self.names, position=self.q(self.k))
+            js.header.stamp.sec, js.header.stamp.nanosec = divmod(t, S)
+            self.js_pub.publish(js)
+            if self.publish_fiducials and self.k % 5 == 0:
+                fa = ObjectPoseArray()
+                fa.header.stamp = js.header.stamp
+                fa.header.frame_id = "torso"
+                for i, oid in enumerate(self.objects):
+                    o = ObjectPose(object_id=oid, marker_id=10 + i)
+                    o.pose.header = fa.header
+                    o.pose.pose.position.x, o.pose.pose.position.y = 0.6 + 0.0005 * self.k, 0.1 * i
+                    o.pose.pose.orientation.w = 1.0
+                    fa.objects.append(o)
+                self.fid_pub.publish(fa)
+            self.k += 1
+            time.sleep(0.02)
+
+    def switch_arm(self, arm):
+        from std_msgs.msg import UInt8
+
+        self.arm_pub.publish(UInt8(data=arm))
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join()
+
+
+def _wait(node, seconds):
+    import rclpy
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def test_recorder_services_refusals_and_bag_contents(ros_node, start_node, tmp_path):
+    from lfd_msgs.srv import StartRecording, StopRecording
+    from rosbags.rosbag2 import Reader
+
+    from lfd_sim_bridge.recording import derive_demonstration
+
+    rec = start_node("lfd_sim_bridge", "demo_recorder_node",
+                     parameters={"bag_dir": str(tmp_path), "required_objects": ["red_block", "green_block"]})
+    rec.wait_for(ros_node, services=["/lfd/start_recording", "/lfd/stop_recording"])
+    start = ros_node.create_client(StartRecording, "/lfd/start_recording")
+    stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
+
+    r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place"), 10)
+    assert not r.success and "no /joint_states" in r.message
+    r = call_service(ros_node, stop, StopRecording.Request(), 10)
+    assert not r.success and "not recording" in r.message
+
+    robot = FakeRobot(ros_node, objects=("red_block",))
+    try:
+        _wait(ros_node, 0.5)
+        robot.publish_fiducials = True
+        _wait(ros_node, 0.5)
+        r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place"), 10)
+        assert not r.success and "green_block" in r.message and "red_block" in r.message  # names missing and seen
+        req = StartRecording.Request(task_name="pick_and_place", demo_id="pp_test_01", required_objects=["red_block"],
+                                     active_arm=1)
+        r = call_service(ros_node, start, req, 10)
+        assert r.success, r.message
+        assert r.bag_path == str(tmp_path / "pp_test_01")
+        assert call_service(ros_node, start, req, 10).message.startswith("already recording")
+        _wait(ros_node, 1.0)
+        robot.switch_arm(0)
+        _wait(ros_node, 1.5)
+        # mid-recording the bag is already readable
+        assert any(t == "/joint_states" for t, _, _ in bags.iter_messages(r.bag_path))
+        s = call_service(ros_node, stop, StopRecording.Request(), 30)
+    finally:
+        robot.stop()
+    assert s.success, s.message
+    assert s.demo_id == "pp_test_01" and s.bag_path == r.bag_path and s.num_steps >= 5
+    d = bags.read_demonstration(s.bag_path)
+    assert d.num_steps == s.num_steps and d.task_name == "pick_and_place" and d.object_ids == ["red_block"]
+    assert d.marker_ids == [10] and d.rate_hz == 10.0 and d.source_bag == s.bag_path
+    assert d.active_arm[0] == 1 and d.active_arm[-1] == 0 and len(d.arm_switches) == 1
+    np.testing.assert_allclose(np.diff(d.times), 0.1, atol=1e-9)
+    # The processed demonstration is exactly what the raw topics in the bag give.
+    again = derive_demonstration(s.bag_path)
+    assert again.equals(d), [f for f in vars(d) if not np.array_equal(np.asarray(getattr(d, f), dtype=object), np.asarray(getattr(again, f), dtype=object))]
+    with Reader(s.bag_path) as reader:
+        topics = {c.topic for c in reader.connections}
+    assert topics == {"/joint_states", "/fiducials", "/lfd/active_arm", bags.DEMONSTRATION_TOPIC}
+    assert bags.bag_custom_data(s.bag_path)[bags.STATE_KEY] == bags.STATE_COMPLETE
+    # never overwritten, ids unique
+    r = call_service(ros_node, start, req, 10)
+    assert not r.success and "already recorded" in r.message
+    r = call_service(ros_node, start, StartRecording.Request(task_name="x", bag_path=s.bag_path, required_objects=["red_block"]), 10)
+    assert not r.success and "exists already" in r.message
+
+
+def test_sigkill_of_the_recorder_leaves_a_readable_bag(ros_node, start_node, tmp_path):
+    from lfd_msgs.srv import StartRecording
+
+    from lfd_sim_bridge import bag_cli
+
+    rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(tmp_path)})
+    rec.wait_for(ros_node, services=["/lfd/start_recording"])
+    start = ros_node.create_client(StartRecording, "/lfd/start_recording")
+    robot = FakeRobot(ros_node, objects=("red_block", "green_block"))
+    try:
+        robot.publish_fiducials = True
+        _wait(ros_node, 0.6)
+        r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place", demo_id="killed",
+                                                                 required_objects=["red_block", "green_block"]), 10)
+        assert r.success, r.message
+        _wait(ros_node, 2.0)
+        os.killpg(rec.proc.pid, signal.SIGKILL)
+        rec.proc.wait(5)
+        _wait(ros_node, 0.3)
+    finally:
+        robot.stop()
+    msgs = list(bags.iter_messages(r.bag_path))
+    assert sum(1 for m in msgs if m[0] == "/joint_states") > 20
+    assert bags.bag_custom_data(r.bag_path)[bags.STATE_KEY] == bags.STATE_RECORDING
+    assert bag_cli.repair(tmp_path / "killed") == 0
+    d = bags.read_demonstration(r.bag_path)
+    assert d.demo_id == "killed" and d.object_ids == ["red_block", "green_block"] and d.num_steps > 5
