@@ -252,8 +252,12 @@ class Fsa:
 
     def unsplit(self) -> "Fsa":
         """The FSA before semantic splitting (FSA-basic) over the same exemplars."""
+        from lfd_fsa.splitting import NOTE_PREFIX, SPLIT_SETTINGS
+
+        settings = {k: v for k, v in self.settings.items() if k not in SPLIT_SETTINGS}
+        notes = [n for n in self.notes if not n.startswith(NOTE_PREFIX)]
         return Fsa(self.task_name, self.object_ids, self.exemplars, self.sequences,
-                   group_by_motion_category(self.exemplars), (), False, self.settings, self.notes, self.source)
+                   group_by_motion_category(self.exemplars), (), False, settings, notes, self.source)
 
     def summary(self) -> str:
         lines = [f"FSA {self.task_name!r} ({'after' if self.is_split else 'before'} semantic splitting): "

@@ -51,6 +51,8 @@ from lfd_fsa.fsa import Fsa, FsaNode, SemanticSplit, node_name, node_sort_key
 CRITERIA = ("frame", "successor", "length")
 DEFAULT_ALPHA = 0.05
 DEFAULT_MAX_BIPARTITIONS = 4096
+NOTE_PREFIX = "semantic splitting: "
+SPLIT_SETTINGS = ("alpha", "max_bipartitions", "criteria", "ks_test")
 
 
 def bipartitions(parents: Sequence[str], limit: int | None = None) -> Iterator[tuple[tuple[str, ...], tuple[str, ...]]]:
@@ -121,7 +123,7 @@ def _find_split(fsa: Fsa, alpha: float, max_bipartitions: int, criteria: Sequenc
             continue
         total = num_bipartitions(len(parents))
         if total > max_bipartitions:
-            note = (f"node {name}: {len(parents)} parents give {total} bipartitions; only the first "
+            note = (f"{NOTE_PREFIX}node {name}: {len(parents)} parents give {total} bipartitions; only the first "
                     f"{max_bipartitions} (smallest P_in first) were examined")
             if note not in notes:
                 notes.append(note)
