@@ -1,0 +1,148 @@
+"""Fiducial markers: ArUco (OpenCV ``DICT_4X4_50``) textures on the task objects, and their
+detection and pose estimation in the head camera's images (the thesis tracked task objects with
+AR tags, Ch. 5.4).
+
+API::
+
+    write_marker_textures(directory, ids=range(50))      # the PNG textures the simulator applies
+    det = FiducialDetector(K, marker_sizes={id: side_m}, objects={id: (object_id, marker_in_object)})
+    det = FiducialDetector.for_scene(scene, K)           # sizes and offsets from the scene
+    for d in det.detect(rgb, camera_pose_in_torso):      # camera pose = optical frame in the torso frame
+        d.object_id, d.marker_id, d.pose (7,) object pose in torso, d.reprojection_error (px)
+        d.marker_pose (7,) marker pose in torso, d.corners (4, 2) px
+
+A detected object's pose is the marker pose composed with the inverse of the marker's known
+offset on the object. What detection gives, the detector passes on: pixel noise from rendering and
+corner localisation, no detection when a marker is occluded (e.g. by the arm) or out of view, and
+the planar-pose ambiguity of small, steeply viewed squares (both IPPE solutions are computed and the
+one with the lower reprojection error is kept). Markers whose reprojection error exceeds
+``max_reprojection_error`` px are dropped.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import cv2
+import numpy as np
+
+from lfd_data.geometry import matrix_to_quat, pose_compose, pose_inverse
+
+ARUCO_DICT_ID = cv2.aruco.DICT_4X4_50
+BORDER_CELLS = 1        # white cells around the 6-cell black square in the texture
+
+
+def aruco_dictionary():
+    return cv2.aruco.getPredefinedDictionary(ARUCO_DICT_ID)
+
+
+def marker_image(marker_id: int, cell_px: int = 32) -> np.ndarray:
+    """Grey image of marker ``marker_id`` with a one-cell white margin ((6 + 2) * cell_px square)."""
+    inner = cv2.aruco.generateImageMarker(aruco_dictionary(), int(marker_id), 6 * cell_px)
+    b = BORDER_CELLS * cell_px
+    return cv2.copyMakeBorder(inner, b, b, b, b, cv2.BORDER_CONSTANT, value=255)
+
+
+def write_marker_textures(directory: str | Path, ids: Iterable[int] = range(50), cell_px: int = 32) -> list[Path]:
+    """Write ``aruco_4x4_50_<id>.png`` textures (RGB) into ``directory``."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    out = []
+    for i in ids:
+        p = d / f"aruco_4x4_50_{int(i):02d}.png"
+        cv2.imwrite(str(p), cv2.cvtColor(marker_image(i, cell_px), cv2.COLOR_GRAY2BGR))
+        out.append(p)
+    return out
+
+
+@dataclass
+class Detection:
+    object_id: str
+    marker_id: int
+    pose: np.ndarray                # object pose in the torso frame
+    reprojection_error: float       # mean corner error, pixels
+    marker_pose: np.ndarray         # marker pose in the torso frame
+    corners: np.ndarray             # (4, 2) image corners
+
+    def __iter__(self):
+        return iter((self.object_id, self.marker_id, self.pose, self.reprojection_error))
+
+
+def _rodrigues_pose(rvec, tvec) -> np.ndarray:
+    R, _ = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))
+    return np.concatenate([np.asarray(tvec, float).reshape(3), matrix_to_quat(R)])
+
+
+class FiducialDetector:
+    """ArUco detection and per-marker pose estimation (IPPE square) in the torso frame."""
+
+    def __init__(self, K, marker_sizes: Mapping[int, float],
+                 objects: Mapping[int, tuple[str, np.ndarray]] | None = None, dist_coeffs=None,
+                 max_reprojection_error: float = 2.0):
+        self.K = np.asarray(K, float)
+        if self.K.shape != (3, 3):
+            raise ValueError(f"K must be 3x3, got {self.K.shape}")
+        self.marker_sizes = {int(k): float(v) for k, v in marker_sizes.items()}
+        self.objects = {int(k): (str(v[0]), np.asarray(v[1], float)) for k, v in (objects or {}).items()}
+        self.dist = np.zeros(5) if dist_coeffs is None else np.asarray(dist_coeffs, float)
+        self.max_reprojection_error = float(max_reprojection_error)
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        params.cornerRefinementWinSize = 3
+        params.cornerRefinementMaxIterations = 50
+        params.cornerRefinementMinAccuracy = 0.01
+        self._detector = cv2.aruco.ArucoDetector(aruco_dictionary(), params)
+
+    @classmethod
+    def for_scene(cls, scene, K, **kw) -> "FiducialDetector":
+        objs = scene.marker_objects
+        return cls(K, scene.marker_sizes, {mid: (o.id, o.marker.offset) for mid, o in objs.items()}, **kw)
+
+    def detect_markers(self, rgb: np.ndarray):
+        """(corners list of (4, 2), ids) of the known markers found in the image."""
+        img = np.asarray(rgb)
+        if img.ndim == 3:
+            img = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+        if img.dtype != np.uint8 or img.ndim != 2:
+            raise ValueError(f"expected an 8-bit RGB or grey image, got {rgb.dtype} {rgb.shape}")
+        corners, ids, _ = self._detector.detectMarkers(img)
+        if ids is None:
+            return [], []
+        out_c, out_i = [], []
+        for c, i in zip(corners, ids.reshape(-1)):
+            if int(i) in self.marker_sizes:
+                out_c.append(np.asarray(c, float).reshape(4, 2))
+                out_i.append(int(i))
+        return out_c, out_i
+
+    def marker_pose_in_camera(self, corners: np.ndarray, size: float):
+        """(pose (7,) of the marker in the optical frame, mean reprojection error px)."""
+        h = size / 2.0
+        obj = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], float)
+        img = np.asarray(corners, float).reshape(4, 1, 2)
+        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, self.K, self.dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        if n == 0:
+            return None, np.inf
+        best = int(np.argmin(np.asarray(errs).reshape(-1)))
+        rvec, tvec = rvecs[best], tvecs[best]
+        proj, _ = cv2.projectPoints(obj, rvec, tvec, self.K, self.dist)
+        err = float(np.mean(np.linalg.norm(proj.reshape(4, 2) - img.reshape(4, 2), axis=1)))
+        return _rodrigues_pose(rvec, tvec), err
+
+    def detect(self, rgb: np.ndarray, camera_pose_in_torso) -> list[Detection]:
+        """Object poses (torso frame) for every known marker visible in ``rgb``."""
+        cam = np.asarray(camera_pose_in_torso, float)
+        out = []
+        for corners, mid in zip(*self.detect_markers(rgb)):
+            pose_c, err = self.marker_pose_in_camera(corners, self.marker_sizes[mid])
+            if pose_c is None or not np.isfinite(err) or err > self.max_reprojection_error:
+                continue
+            marker_t = pose_compose(cam, pose_c)
+            if mid in self.objects:
+                oid, offset = self.objects[mid]
+                obj_t = pose_compose(marker_t, pose_inverse(offset))
+            else:
+                oid, obj_t = f"marker_{mid}", marker_t
+            out.append(Detection(oid, mid, obj_t, err, marker_t, corners))
+        return out
