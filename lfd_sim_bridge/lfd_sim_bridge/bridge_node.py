@@ -1,0 +1,465 @@
+"""``sim_bridge_node``: the simulated PR2 (:class:`lfd_sim_bridge.sim.Pr2Sim`) on ROS 2 topics.
+
+The physics runs in its own thread at the fixed ``physics_hz``; everything the node publishes
+is stamped with sim time, and sim time is published on ``/clock``. With ``real_time_factor``
+> 0 the thread paces sim time to wall time x factor; 0 runs as fast as the CPU allows (the
+thread yields the interpreter after every physics step, so DDS callbacks are never starved).
+
+Publishes
+  ``/clock`` (rosgraph_msgs/Clock) with every joint state;
+  ``/joint_states`` (sensor_msgs/JointState, ``joint_state_hz`` in sim time): torso, head, both
+  arms, the four finger joints, and ``l_gripper_joint`` / ``r_gripper_joint`` = gripper opening
+  in metres (as the real PR2 reports it);
+  ``/fiducials`` (lfd_msgs/ObjectPoseArray, ``fiducial_hz`` in sim time): with ``fiducial_noise``
+  (default) the head camera's rendered image goes through ArUco detection and IPPE pose
+  estimation (:class:`lfd_sim_bridge.fiducials.FiducialDetector`), object poses transformed into
+  the torso frame: the noise, occlusion and out-of-view behaviour are the detector's. With
+  ``fiducial_noise`` false, the ground-truth poses of all objects (no rendering; for fast tests);
+  ``/fiducials/ground_truth`` (ObjectPoseArray) at the same rate;
+  ``/lfd/execution_status`` (lfd_msgs/ExecutionStatus) when a trajectory starts and ends;
+  ``/lfd/active_arm`` (std_msgs/UInt8) when the scripted teacher starts moving an arm (the
+  real PR2's teacher presses a joystick button).
+Subscribes
+  ``/left_arm/command``, ``/right_arm/command`` (trajectory_msgs/JointTrajectory: the arm's 7
+  joints by name, any order; followed with joint position control along the timed points);
+  ``/left_gripper/command``, ``/right_gripper/command`` (lfd_msgs/GripperCommand).
+Action ``/lfd/execute_trajectory`` (lfd_msgs/action/ExecuteTrajectory): feedback = fraction of
+  the trajectory time elapsed, result = final joint state; cancel = stop (hold at once).
+Services ``/lfd/stop`` (std_srvs/Trigger: hold at once, ends any trajectory or teacher run),
+  ``/lfd/reset_scene`` (lfd_msgs/srv/ResetScene), ``/lfd/run_teacher`` (lfd_msgs/srv/RunTeacher:
+  :func:`lfd_sim_bridge.teacher.scripted_demonstration` executed in the sim; answers when done).
+
+Parameters: ``scene`` (built-in name or YAML path), ``physics_hz`` (240), ``joint_state_hz``
+(50), ``fiducial_hz`` (5), ``gui`` (false), ``seed`` (0; the teacher's default seed),
+``real_time_factor`` (0 = as fast as possible, 1 = real time), ``fiducial_noise`` (true).
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt8
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from lfd_data import ARM_LEFT, ARM_NAMES, ARM_RIGHT, DataError
+from lfd_data.conversions import duration_from_msg, pose_from_msg, pose_to_msg
+from lfd_msgs.action import ExecuteTrajectory
+from lfd_msgs.msg import ExecutionStatus, GripperCommand, ObjectPose, ObjectPoseArray
+from lfd_msgs.srv import ResetScene, RunTeacher
+from lfd_sim_bridge.scene import load_scene
+from lfd_sim_bridge.sim import Pr2Sim
+
+GRIPPER_JOINTS = ("l_gripper_joint", "r_gripper_joint")
+
+
+def _stamp(t: float) -> TimeMsg:
+    ns = int(round(t * 1e9))
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def trajectory_arrays(msg: JointTrajectory, arm_joints: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """(times (N,), q (N, 7)) of a JointTrajectory for one arm, joints matched by name."""
+    names = list(msg.joint_names)
+    missing = [j for j in arm_joints if j not in names]
+    if missing:
+        raise DataError(f"trajectory lacks joints {missing} (has {names})")
+    if not msg.points:
+        raise DataError("trajectory has no points")
+    idx = [names.index(j) for j in arm_joints]
+    q, times = [], []
+    for k, p in enumerate(msg.points):
+        if len(p.positions) != len(names):
+            raise DataError(f"trajectory point {k} has {len(p.positions)} positions for {len(names)} joints")
+        q.append([p.positions[i] for i in idx])
+        times.append(duration_from_msg(p.time_from_start))
+    times, q = np.asarray(times, float), np.asarray(q, float)
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(times))):
+        raise DataError("trajectory has NaN or infinite values")
+    if times[0] < 0 or np.any(np.diff(times) <= 0):
+        raise DataError("trajectory times_from_start must be >= 0 and strictly increasing")
+    return times, q
+
+
+class SimBridgeNode(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_bridge")
+        self.scene_name = str(self.declare_parameter("scene", "pick_and_place").value)
+        self.physics_hz = float(self.declare_parameter("physics_hz", 240.0).value)
+        self.joint_state_hz = float(self.declare_parameter("joint_state_hz", 50.0).value)
+        self.fiducial_hz = float(self.declare_parameter("fiducial_hz", 5.0).value)
+        gui = bool(self.declare_parameter("gui", False).value)
+        self.seed = int(self.declare_parameter("seed", 0).value)
+        self.real_time_factor = float(self.declare_parameter("real_time_factor", 0.0).value)
+        self.fiducial_noise = bool(self.declare_parameter("fiducial_noise", True).value)
+        for name, v in (("physics_hz", self.physics_hz), ("joint_state_hz", self.joint_state_hz), ("fiducial_hz", self.fiducial_hz)):
+            if not v > 0:
+                raise DataError(f"parameter {name} must be positive, got {v}")
+        if self.real_time_factor < 0:
+            raise DataError(f"parameter real_time_factor must be >= 0, got {self.real_time_factor}")
+
+        self.scene = load_scene(self.scene_name)
+        self.sim = Pr2Sim(self.scene, gui=gui, physics_hz=self.physics_hz, seed=self.seed)
+        self._detector = None
+        self._lock = threading.RLock()             # guards self.sim
+        self._stop_event = threading.Event()       # set by /lfd/stop and cancels
+        self._busy: str | None = None              # "teacher" / "trajectory <arm>" while one runs
+        self._busy_lock = threading.Lock()
+        self._sequence = 0
+        self._running = True
+
+        qos = QoSProfile(depth=100)
+        self.clock_pub = self.create_publisher(Clock, "/clock", 10)
+        self.js_pub = self.create_publisher(JointState, "/joint_states", qos)
+        self.fid_pub = self.create_publisher(ObjectPoseArray, "/fiducials", qos)
+        self.gt_pub = self.create_publisher(ObjectPoseArray, "/fiducials/ground_truth", qos)
+        self.status_pub = self.create_publisher(ExecutionStatus, "/lfd/execution_status", 10)
+        self.arm_pub = self.create_publisher(UInt8, "/lfd/active_arm", 10)
+
+        commands = MutuallyExclusiveCallbackGroup()
+        control = MutuallyExclusiveCallbackGroup()     # stop: always answered at once
+        long_running = ReentrantCallbackGroup()        # teacher, action goals (they wait on sim time)
+        for arm, topic in ((ARM_LEFT, "/left_arm/command"), (ARM_RIGHT, "/right_arm/command")):
+            self.create_subscription(JointTrajectory, topic, lambda m, a=arm: self._on_arm_command(a, m), 10,
+                                     callback_group=commands)
+        for arm, topic in ((ARM_LEFT, "/left_gripper/command"), (ARM_RIGHT, "/right_gripper/command")):
+            self.create_subscription(GripperCommand, topic, lambda m, a=arm: self._on_gripper_command(a, m), 10,
+                                     callback_group=commands)
+        self.create_service(Trigger, "/lfd/stop", self._on_stop, callback_group=control)
+        self.create_service(ResetScene, "/lfd/reset_scene", self._on_reset, callback_group=commands)
+        self.create_service(RunTeacher, "/lfd/run_teacher", self._on_run_teacher, callback_group=long_running)
+        self._action = ActionServer(self, ExecuteTrajectory, "/lfd/execute_trajectory", self._execute_goal,
+                                    goal_callback=self._accept_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+                                    callback_group=long_running)
+
+        self._thread = threading.Thread(target=self._physics_loop, name="physics", daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"sim bridge: scene {self.scene.name!r}, physics {self.physics_hz:g} Hz, joint states {self.joint_state_hz:g} Hz, "
+            f"fiducials {self.fiducial_hz:g} Hz ({'ArUco detection' if self.fiducial_noise else 'ground truth'}), "
+            f"real_time_factor {self.real_time_factor:g}, seed {self.seed}")
+
+    # -- physics thread ---------------------------------------------------------------------
+    def _physics_loop(self) -> None:
+        js_period, fid_period = 1.0 / self.joint_state_hz, 1.0 / self.fiducial_hz
+        with self._lock:
+            next_js = next_fid = self.sim.time
+        wall0, sim0 = time.monotonic(), self.sim.time
+        while self._running:
+            with self._lock:
+                t = self.sim.time
+                try:
+                    if t >= next_js - 1e-9:
+                        self._publish_joint_states(t)
+                        next_js += js_period
+                    if t >= next_fid - 1e-9:
+                        self._publish_fiducials(t)
+                        next_fid += fid_period
+                except Exception:  # the context goes away on SIGINT before this thread is joined
+                    if not self.context.ok():
+                        return
+                    raise
+                self.sim.step()
+                t = self.sim.time
+            if self.real_time_factor > 0:
+                ahead = (t - sim0) / self.real_time_factor - (time.monotonic() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)
+                elif ahead < -0.5:  # cannot keep up (e.g. rendering): do not try to catch up later
+                    wall0, sim0 = time.monotonic(), t
+            else:
+                time.sleep(0)
+
+    def _publish_joint_states(self, t: float) -> None:
+        stamp = _stamp(t)
+        self.clock_pub.publish(Clock(clock=stamp))
+        msg = JointState()
+        msg.header.stamp = stamp
+        msg.name = list(self.sim.joint_names) + list(GRIPPER_JOINTS)
+        msg.position = [float(x) for x in self.sim.joint_positions()] + [self.sim.gripper_opening(a) for a in (0, 1)]
+        msg.velocity = [float(x) for x in self.sim.joint_velocities()] + [0.0, 0.0]
+        self.js_pub.publish(msg)
+
+    def _object_pose_array(self, t: float, poses) -> ObjectPoseArray:
+        msg = ObjectPoseArray()
+        msg.header.stamp, msg.header.frame_id = _stamp(t), "torso"
+        for oid, marker_id, pose, err in poses:
+            o = ObjectPose(object_id=oid, marker_id=int(marker_id), reprojection_error=float(err))
+            o.pose.header = msg.header
+            o.pose.pose = pose_to_msg(pose)
+            msg.objects.append(o)
+        return msg
+
+    def _publish_fiducials(self, t: float) -> None:
+        markers = {o.id: (o.marker.id if o.marker is not None else -1) for o in self.sim.scene.objects}
+        truth = [(oid, markers.get(oid, -1), p, 0.0) for oid, p in self.sim.object_poses().items()]
+        self.gt_pub.publish(self._object_pose_array(t, truth))
+        if not self.fiducial_noise:
+            self.fid_pub.publish(self._object_pose_array(t, [x for x in truth if x[1] >= 0]))
+            return
+        try:
+            rgb, K, cam = self.sim.render_head_camera()
+            if self._detector is None or not np.array_equal(self._detector.K, K):
+                from lfd_sim_bridge.fiducials import FiducialDetector
+
+                self._detector = FiducialDetector.for_scene(self.sim.scene, K)
+            seen = [(d.object_id, d.marker_id, d.pose, d.reprojection_error) for d in self._detector.detect(rgb, cam)]
+        except (ValueError, RuntimeError, ImportError) as exc:  # a failed render must not stop the physics
+            self.get_logger().error(f"fiducial detection failed: {exc}", throttle_duration_sec=5.0)
+            return
+        self.fid_pub.publish(self._object_pose_array(t, seen))
+
+    def _sim_time_wait(self, done, stop: threading.Event, poll: float = 0.002) -> bool:
+        """Block (wall time) until ``done()`` is true (checked under the lock); False if stopped."""
+        while self._running:
+            if stop.is_set():
+                return False
+            with self._lock:
+                if done():
+                    return True
+            time.sleep(poll)
+        return False
+
+    # -- busy flag --------------------------------------------------------------------------
+    def _claim(self, what: str) -> str | None:
+        """Take the busy flag; returns the current holder if it is taken."""
+        with self._busy_lock:
+            if self._busy is not None:
+                return self._busy
+            self._busy = what
+            self._stop_event.clear()
+            return None
+
+    def _release(self) -> None:
+        with self._busy_lock:
+            self._busy = None
+
+    def _status(self, arm: int, state: int, detail: str) -> None:
+        msg = ExecutionStatus(arm=arm, sequence=self._sequence, state=state, detail=detail)
+        with self._lock:
+            msg.header.stamp = _stamp(self.sim.time)
+        self.status_pub.publish(msg)
+
+    # -- commands ---------------------------------------------------------------------------
+    def _on_arm_command(self, arm: int, msg: JointTrajectory) -> None:
+        try:
+            times, q = trajectory_arrays(msg, self.sim.arm_joint_names(arm))
+        except DataError as exc:
+            self.get_logger().error(f"{ARM_NAMES[arm]} arm command refused: {exc}")
+            self._status(arm, ExecutionStatus.ABORTED, str(exc))
+            return
+        if self._busy is not None:
+            self.get_logger().error(f"{ARM_NAMES[arm]} arm command refused: busy with {self._busy}")
+            self._status(arm, ExecutionStatus.ABORTED, f"busy with {self._busy}")
+            return
+        with self._lock:
+            self.sim.set_trajectory(arm, times, q)
+        self._sequence += 1
+        self._status(arm, ExecutionStatus.EXECUTING, f"{len(times)} points, {times[-1]:.2f} s")
+        seq = self._sequence
+        threading.Thread(target=self._report_when_done, args=(arm, seq), daemon=True).start()
+
+    def _report_when_done(self, arm: int, seq: int) -> None:
+        stop = self._stop_event
+        ok = self._sim_time_wait(lambda: not self.sim.trajectory_active(arm), stop)
+        if seq == self._sequence:
+            self._status(arm, ExecutionStatus.SUCCEEDED if ok else ExecutionStatus.STOPPED, "done" if ok else "stopped")
+
+    def _on_gripper_command(self, arm: int, msg: GripperCommand) -> None:
+        if not np.isfinite(msg.position):
+            self.get_logger().error(f"{ARM_NAMES[arm]} gripper command refused: position {msg.position}")
+            return
+        with self._lock:
+            self.sim.set_gripper_target(arm, float(msg.position))
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response):
+        self._stop_event.set()
+        with self._lock:
+            self.sim.hold()
+            t = self.sim.time
+        response.success = True
+        response.message = f"holding at sim time {t:.3f} s" + (f" (stopped {self._busy})" if self._busy else "")
+        self.get_logger().info(response.message)
+        return response
+
+    def _on_reset(self, request: ResetScene.Request, response: ResetScene.Response):
+        response.success = False
+        holder = self._claim("reset")
+        if holder is not None:
+            response.message = f"cannot reset while busy with {holder}; call /lfd/stop first"
+            return response
+        try:
+            base = load_scene(request.scene) if request.scene else self.scene   # default object poses
+            scene = base
+            if request.objects:
+                scene = scene.with_object_poses({o.object_id: pose_from_msg(o.pose) for o in request.objects})
+            with self._lock:
+                self.sim.reset(scene)
+                t = self.sim.time
+            self.scene = base
+            response.success = True
+            response.message = (f"scene {scene.name!r} reset at sim time {t:.3f} s: "
+                                + ", ".join(f"{o.id} at ({o.pose[0]:.3f}, {o.pose[1]:.3f})" for o in scene.objects))
+            self.get_logger().info(response.message)
+        except (DataError, ValueError) as exc:
+            response.message = f"reset refused: {exc}"
+        finally:
+            self._release()
+        return response
+
+    def _on_run_teacher(self, request: RunTeacher.Request, response: RunTeacher.Response):
+        response.success = False
+        holder = self._claim("teacher")
+        if holder is not None:
+            response.message = f"busy with {holder}; try again when it is done (or call /lfd/stop)"
+            return response
+        stop = self._stop_event
+        try:
+            from lfd_sim_bridge.teacher import scripted_demonstration
+
+            seed = int(request.seed) if request.seed else self.seed
+            rng = np.random.default_rng(seed)
+            speed = float(request.speed) if request.speed > 0 else 1.0
+            with self._lock:
+                t0 = self.sim.time
+                motions = scripted_demonstration(request.task_name, self.sim, rng, variant=request.variant,
+                                                 speed=speed, from_current_state=bool(request.from_current_state))
+            for k, m in enumerate(motions):
+                self.arm_pub.publish(UInt8(data=int(m.arm)))
+                with self._lock:
+                    self.sim.set_trajectory(m.arm, m.times, m.q, m.gripper)
+                self._sequence += 1
+                self._status(int(m.arm), ExecutionStatus.EXECUTING, f"teacher motion {k + 1}/{len(motions)}")
+                if not self._sim_time_wait(lambda a=m.arm: not self.sim.trajectory_active(a), stop):
+                    self._status(int(m.arm), ExecutionStatus.STOPPED, "teacher stopped")
+                    response.message = f"teacher stopped during motion {k + 1} of {len(motions)}"
+                    return response
+                self._status(int(m.arm), ExecutionStatus.SUCCEEDED, f"teacher motion {k + 1}/{len(motions)}")
+            with self._lock:
+                t1 = self.sim.time
+            response.success = True
+            response.message = (f"teacher demonstrated {request.task_name!r}"
+                                f"{' (' + request.variant + ')' if request.variant else ''}: {len(motions)} motions, "
+                                f"{t1 - t0:.2f} s sim time, seed {seed}, speed {speed:g}")
+            self.get_logger().info(response.message)
+        except (DataError, ValueError, KeyError) as exc:
+            response.message = f"teacher failed: {exc}"
+            self.get_logger().error(response.message)
+        finally:
+            self._release()
+        return response
+
+    # -- action -----------------------------------------------------------------------------
+    def _accept_goal(self, goal: ExecuteTrajectory.Goal) -> GoalResponse:
+        if goal.arm not in (ARM_LEFT, ARM_RIGHT):
+            self.get_logger().error(f"execute_trajectory refused: arm {goal.arm}")
+            return GoalResponse.REJECT
+        if self._busy is not None:
+            self.get_logger().error(f"execute_trajectory refused: busy with {self._busy}")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _final_state(self) -> JointState:
+        with self._lock:
+            msg = JointState(name=list(self.sim.joint_names) + list(GRIPPER_JOINTS),
+                             position=[float(x) for x in self.sim.joint_positions()] + [self.sim.gripper_opening(a) for a in (0, 1)])
+            msg.header.stamp = _stamp(self.sim.time)
+        return msg
+
+    def _execute_goal(self, goal_handle):
+        goal = goal_handle.request
+        arm = int(goal.arm)
+        result = ExecuteTrajectory.Result()
+        holder = self._claim(f"trajectory ({ARM_NAMES[arm]} arm)")
+        if holder is not None:
+            goal_handle.abort()
+            result.message = f"busy with {holder}"
+            result.final_state = self._final_state()
+            return result
+        try:
+            times, q = trajectory_arrays(goal.trajectory, self.sim.arm_joint_names(arm))
+            gripper = np.asarray(goal.gripper_positions, float) if len(goal.gripper_positions) else None
+            if gripper is not None and gripper.shape != times.shape:
+                raise DataError(f"{len(gripper)} gripper positions for {len(times)} trajectory points")
+            with self._lock:
+                self.sim.set_trajectory(arm, times, q, gripper)
+                t0 = self.sim.time
+            self._sequence += 1
+            self._status(arm, ExecutionStatus.EXECUTING, f"{len(times)} points, {times[-1]:.2f} s")
+            duration = max(float(times[-1]), 1e-9)
+            stop = self._stop_event
+            last_fb = -1.0
+            while True:
+                if goal_handle.is_cancel_requested:
+                    stop.set()
+                    with self._lock:
+                        self.sim.hold()
+                if stop.is_set():
+                    self._status(arm, ExecutionStatus.STOPPED, "stopped")
+                    result.message = "stopped"
+                    result.final_state = self._final_state()
+                    if goal_handle.is_cancel_requested:
+                        goal_handle.canceled()
+                    else:
+                        goal_handle.abort()
+                    return result
+                with self._lock:
+                    active = self.sim.trajectory_active(arm)
+                    frac = min(1.0, (self.sim.time - t0) / duration)
+                if frac - last_fb >= 0.05 or not active:
+                    goal_handle.publish_feedback(ExecuteTrajectory.Feedback(fraction=float(frac)))
+                    last_fb = frac
+                if not active:
+                    break
+                time.sleep(0.005)
+            self._status(arm, ExecutionStatus.SUCCEEDED, "done")
+            goal_handle.succeed()
+            result.success, result.message = True, f"executed {len(times)} points ({duration:.2f} s)"
+        except (DataError, ValueError) as exc:
+            self._status(arm, ExecutionStatus.ABORTED, str(exc))
+            goal_handle.abort()
+            result.message = f"trajectory refused: {exc}"
+        finally:
+            self._release()
+        result.final_state = self._final_state()
+        return result
+
+    def shutdown(self) -> None:
+        self._running = False
+        self._stop_event.set()
+        self._thread.join(timeout=5.0)
+        with self._lock:
+            self.sim.close()
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimBridgeNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except DataError as exc:
+        print(f"sim_bridge_node: {exc}")
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
