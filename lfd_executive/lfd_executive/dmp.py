@@ -1,0 +1,490 @@
+"""Discrete Cartesian DMPs: position, unit-quaternion orientation and gripper (thesis Ch. 4.2.2).
+
+Transformation and canonical systems (thesis eqs. 4.1-4.3), per position / gripper dimension::
+
+    tau * dv/dt = K (g - x) - D v - K (g - x0) s + K f(s)          (4.1)
+    tau * dx/dt = v                                                 (4.2)
+    tau * ds/dt = -alpha s,   s(0) = 1                              (4.3)
+    f(s) = sum_i w_i psi_i(s) s                                     (4.4)
+
+Orientation follows the same system on the unit-quaternion manifold (Ude, Nemec, Petric,
+Morimoto 2014), with the rotation vector ``e(q) = 2 log(g * conj(q))`` in place of ``g - x``,
+angular velocity ``omega = eta / tau``::
+
+    tau * deta/dt = K e(q) - D eta - K e(q0) s + K f_q(s),    tau * dq/dt = 1/2 eta * q
+
+integrated as ``q <- exp(dt/(2 tau) eta) * q``: the product of unit quaternions stays a unit
+quaternion, and every step is a rotation of less than 90 degrees, so consecutive samples never
+change hemisphere (their dot product is ``cos(|omega| dt / 2) > 0``).
+
+Learning (LfD, thesis Ch. 4.2.2). Rearranging 4.1 with ``v = tau dx/dt`` gives the forcing-term
+target consistently (the printed 4.5 divides by ``g - x0``, which is undefined for a dimension
+that does not move and is not the form 4.1 integrates)::
+
+    f_target(s(t)) = (tau^2 x''(t) + D tau x'(t)) / K - (g - x(t)) + (g - x0) s(t)
+
+and likewise with ``omega, omega'`` and ``e(q(t))`` for orientation. ``g`` is the demonstration's
+final state and ``tau`` is chosen so that the phase has decayed to 5% (95% convergence) at the
+demonstration's end ``T``: ``s(T) = exp(-alpha T / tau) = 0.05``, i.e. ``tau = alpha T / ln 20``
+(with the default ``alpha = ln 20``, ``tau = T``). The weights are the linear least-squares
+solution over a dense grid of target samples.
+
+Derivatives of 10 Hz exemplars (typically 15-60 samples): each dimension is smoothed with a
+Savitzky-Golay filter (quadratic, 5-sample window = 0.5 s at 10 Hz; skipped below 5 samples),
+the smoothed samples are pinned back to the recorded start and end (a linear correction), then
+interpolated by a C2 cubic spline onto a 100 Hz grid, and velocities and accelerations are taken
+by second-order central finite differences on that grid (``numpy.gradient``). Orientation is
+smoothed in the rotation-vector chart at the goal, ``e(t) = 2 log(g * conj(q(t)))`` (continuous
+for a sign-continuous sequence), mapped back to quaternions, and the angular velocity is the
+central finite difference ``2 log(q_{k+1} * conj(q_{k-1})) / (2 h)``. After the demonstration's
+end the exemplar is continued at rest at its goal for another ``T / 2`` (the phase decays from
+5% to about 1%), so the forcing term is fitted, not extrapolated, while the system settles.
+
+Basis functions are functions of the phase through the normalized log-phase
+``u(s) = -ln(s) / ln(20)`` (0 at the start, 1 at the demonstration's end, 1.5 at the end of the
+rest continuation): Fourier (thesis, after Konidaris et al. 2011) ``psi_i = cos(pi i u / 1.5)``,
+``i = 0..N-1``, as in the thesis' own dmp package, which evaluates its Fourier basis at scaled
+time for the same reason (the phase crowds the end of the motion into a small interval of s);
+or normalized Gaussian radial basis functions with centres equally spaced in u (equivalently,
+exponentially spaced in s).
+
+Planning: from a start state (pose, velocity, gripper) towards a goal, at ``dt`` (0.1 s) output
+resolution with 1 ms integration steps (semi-implicit Euler), until the state is within the
+goal thresholds (position, orientation angle, gripper) once the nominal duration has passed, or
+a time limit; ``at_goal`` says which.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from lfd_data.geometry import quat_exp, quat_log, quat_make_continuous, quat_multiply, quat_conjugate, quat_angle
+from lfd_data.model import DataError
+from numba import njit
+from scipy.interpolate import CubicSpline
+from scipy.signal import savgol_filter
+
+DMP_FORMAT = "lfd.cartesian_dmp"
+DMP_VERSION = 1
+LN20 = math.log(20.0)
+DEFAULT_ALPHA = LN20             # with this alpha, tau equals the demonstration's duration
+DEFAULT_K = 100.0                # spring constant; D = 2 sqrt(K) (critical damping)
+DEFAULT_NUM_BASES = {"fourier": 30, "rbf": 30}
+BASES = ("fourier", "rbf")
+U_END = 1.5                      # normalized log-phase at the end of the rest continuation
+FORCING_DIMENSIONS = 7           # x y z, rotation vector (3), gripper
+DENSE_RATE_HZ = 100.0
+INTEGRATION_STEP = 0.001         # seconds
+SMOOTHING_WINDOW = 5             # samples (0.5 s at 10 Hz)
+MIN_SAMPLES = 3
+DEFAULT_ANGLE_THRESHOLD = math.radians(2.0)
+DEFAULT_GRIPPER_THRESHOLD = 0.002
+
+
+@dataclass
+class DmpPlanResult:
+    """A DMP plan. ``times`` start at 0 (the start state); poses are unit quaternions, sign-continuous."""
+
+    times: np.ndarray               # (N,) seconds from the plan's start
+    poses: np.ndarray               # (N, 7) x y z qx qy qz qw (torso frame)
+    velocities: np.ndarray          # (N, 6) linear (m/s) and angular (rad/s, torso frame) velocity
+    grippers: np.ndarray            # (N,) gripper opening (m)
+    at_goal: bool                   # within the goal thresholds at the last point
+    gripper_velocities: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    position_error: float = float("nan")     # at the last point (m)
+    orientation_error: float = float("nan")  # at the last point (rad)
+    gripper_error: float = float("nan")      # at the last point (m)
+    tau: float = float("nan")
+    dt: float = float("nan")
+
+
+def basis_functions(basis: str, num_bases: int, u: np.ndarray) -> np.ndarray:
+    """psi_i(u) for the normalized log-phase ``u`` (M,) -> (M, num_bases); u is clamped to [0, U_END]."""
+    u = np.clip(np.asarray(u, float), 0.0, U_END)[:, None]
+    i = np.arange(num_bases)[None, :]
+    if basis == "fourier":
+        return np.cos(np.pi * i * u / U_END)
+    if basis == "rbf":
+        centres = np.linspace(0.0, U_END, num_bases)[None, :]
+        width = U_END / max(num_bases - 1, 1)
+        phi = np.exp(-0.5 * ((u - centres) / width) ** 2)
+        return phi / np.sum(phi, axis=1, keepdims=True)
+    raise DataError(f"unknown basis {basis!r} (expected one of {BASES})")
+
+
+def phase(t: np.ndarray, tau: float, alpha: float) -> np.ndarray:
+    """Canonical system (4.3) integrated: s(t) = exp(-alpha t / tau)."""
+    return np.exp(-alpha * np.asarray(t, float) / tau)
+
+
+def log_phase(s: np.ndarray) -> np.ndarray:
+    """Normalized log-phase u(s) = -ln(s) / ln(20): 0 at the start, 1 when s = 0.05."""
+    return -np.log(np.asarray(s, float)) / LN20
+
+
+def _rotvec_to_goal(goal_q: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """e = 2 log(g * conj(q)) (rotation vector taking q to g), continuous along a sign-continuous q."""
+    r = quat_multiply(goal_q, quat_conjugate(q))
+    r = quat_make_continuous(np.atleast_2d(r))
+    if r[-1, 3] < 0:  # the chart is centred at the goal: r = identity there
+        r = -r
+    return 2.0 * quat_log(r)
+
+
+def _check_pose_array(poses: np.ndarray, what: str) -> np.ndarray:
+    poses = np.asarray(poses, float)
+    if poses.ndim != 2 or poses.shape[1] != 7:
+        raise DataError(f"{what}: poses must be (T, 7) x y z qx qy qz qw, got shape {poses.shape}")
+    if not np.all(np.isfinite(poses)):
+        bad = int(np.argwhere(~np.isfinite(poses))[0][0])
+        raise DataError(f"{what}: poses have NaN or inf (first at sample {bad})")
+    n = np.linalg.norm(poses[:, 3:], axis=1)
+    if np.any(np.abs(n - 1.0) > 0.05):
+        k = int(np.argmax(np.abs(n - 1.0)))
+        raise DataError(f"{what}: quaternion at sample {k} is not unit (norm {n[k]:.4f})")
+    out = poses.copy()
+    out[:, 3:] /= n[:, None]
+    return out
+
+
+def _check_pose(p, what: str) -> np.ndarray:
+    p = np.asarray(p, float)
+    if p.shape != (7,):
+        raise DataError(f"{what} must be 7 numbers (x y z qx qy qz qw), got shape {p.shape}")
+    return _check_pose_array(p[None], what)[0]
+
+
+def _smooth(y: np.ndarray, window: int) -> np.ndarray:
+    """Savitzky-Golay smoothing (quadratic) per column, pinned to the first and last samples."""
+    T = len(y)
+    w = min(window, T if T % 2 else T - 1)
+    if w < 5:
+        return y.copy()
+    ys = savgol_filter(y, w, 2, axis=0, mode="interp")
+    a = np.linspace(0.0, 1.0, T)[:, None]
+    return ys + (1 - a) * (y[0] - ys[0]) + a * (y[-1] - ys[-1])
+
+
+class CartesianDmp:
+    """A learned discrete DMP over end-effector position, orientation (unit quaternion) and gripper."""
+
+    def __init__(self, basis: str, num_bases: int, k_gain: float, d_gain: float, alpha: float, tau: float,
+                 weights: np.ndarray, start_pose: np.ndarray, goal_pose: np.ndarray, start_gripper: float,
+                 goal_gripper: float, demo_duration: float) -> None:
+        if basis not in BASES:
+            raise DataError(f"unknown basis {basis!r} (expected one of {BASES})")
+        self.basis = basis
+        self.num_bases = int(num_bases)
+        self.k_gain, self.d_gain, self.alpha, self.tau = float(k_gain), float(d_gain), float(alpha), float(tau)
+        self.weights = np.asarray(weights, float).reshape(FORCING_DIMENSIONS, self.num_bases)
+        self.start_pose = np.asarray(start_pose, float).reshape(7)
+        self.goal_pose = np.asarray(goal_pose, float).reshape(7)
+        self.start_gripper, self.goal_gripper = float(start_gripper), float(goal_gripper)
+        self.demo_duration = float(demo_duration)
+        for name, v in (("k_gain", self.k_gain), ("d_gain", self.d_gain), ("alpha", self.alpha), ("tau", self.tau)):
+            if not (math.isfinite(v) and v > 0):
+                raise DataError(f"DMP parameter {name} must be positive, got {v}")
+        if not (np.all(np.isfinite(self.weights)) and np.all(np.isfinite(self.start_pose))
+                and np.all(np.isfinite(self.goal_pose))):
+            raise DataError("DMP parameters contain NaN or inf")
+
+    # -- learning -------------------------------------------------------------------------------
+    @classmethod
+    def fit(cls, times, poses, grippers=None, basis: str = "fourier", num_bases: int | None = None,
+            k_gain: float = DEFAULT_K, d_gain: float | None = None, alpha: float = DEFAULT_ALPHA,
+            smoothing_window: int = SMOOTHING_WINDOW, name: str = "demonstration") -> "CartesianDmp":
+        """Learn from one demonstrated trajectory (thesis Ch. 4.2.2); see the module docstring.
+
+        ``times`` (T,) strictly increasing seconds, ``poses`` (T, 7), ``grippers`` (T,) or None
+        (held at 0). Raises :class:`lfd_data.DataError` (naming ``name``) on bad input.
+        """
+        if basis not in BASES:
+            raise DataError(f"{name}: unknown basis {basis!r} (expected one of {BASES})")
+        num_bases = int(num_bases or DEFAULT_NUM_BASES[basis])
+        if num_bases < 1:
+            raise DataError(f"{name}: num_bases must be at least 1")
+        k_gain = float(k_gain)
+        if not (math.isfinite(k_gain) and k_gain > 0):
+            raise DataError(f"{name}: k_gain must be positive, got {k_gain}")
+        d_gain = 2.0 * math.sqrt(k_gain) if d_gain is None else float(d_gain)
+        times = np.asarray(times, float).reshape(-1)
+        T = len(times)
+        if T < MIN_SAMPLES:
+            raise DataError(f"{name}: {T} samples; a DMP needs at least {MIN_SAMPLES}")
+        poses = _check_pose_array(poses, name)
+        if len(poses) != T:
+            raise DataError(f"{name}: {len(poses)} poses for {T} times")
+        grippers = np.zeros(T) if grippers is None or len(grippers) == 0 else np.asarray(grippers, float).reshape(-1)
+        if len(grippers) != T:
+            raise DataError(f"{name}: {len(grippers)} gripper values for {T} times")
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(grippers))):
+            raise DataError(f"{name}: times or grippers have NaN or inf")
+        if not np.all(np.diff(times) > 0):
+            raise DataError(f"{name}: times are not strictly increasing")
+        t = times - times[0]
+        duration = float(t[-1])
+        tau = alpha * duration / LN20
+
+        quats = quat_make_continuous(poses[:, 3:])
+        goal_q = quats[-1]
+        e_raw = _rotvec_to_goal(goal_q, quats)
+        dt_med = float(np.median(np.diff(t)))
+        uniform = np.max(np.abs(np.diff(t) - dt_med)) <= 0.25 * dt_med
+        raw = np.hstack([poses[:, :3], e_raw, grippers[:, None]])       # (T, 7)
+        smooth = _smooth(raw, smoothing_window) if uniform else raw.copy()
+
+        # Dense grid over the demonstration plus the rest continuation at the goal.
+        h = 1.0 / DENSE_RATE_HZ
+        n_demo = max(int(round(duration / h)), 2)
+        td = np.linspace(0.0, duration, n_demo + 1)
+        if T >= 4:
+            yd = CubicSpline(t, smooth, axis=0, bc_type="not-a-knot")(td)
+        else:  # three samples: the quadratic through them
+            yd = np.stack([np.polyval(np.polyfit(t, smooth[:, j], 2), td) for j in range(7)], 1)
+        n_rest = int(round((U_END - 1.0) * duration / h))
+        t_all = np.concatenate([td, duration + h * np.arange(1, n_rest + 1)])
+        y_all = np.vstack([yd, np.tile(raw[-1], (n_rest, 1))])
+        y_all[n_demo] = raw[-1]
+
+        # Velocities / accelerations by central finite differences on the dense grid.
+        vel = np.gradient(y_all, h, axis=0, edge_order=2)
+        acc = np.gradient(vel, h, axis=0, edge_order=2)
+        q_all = quat_multiply(quat_exp(-0.5 * y_all[:, 3:6]), goal_q)   # q = exp(-e/2) * g
+        q_all = quat_make_continuous(q_all)
+        omega = np.zeros((len(q_all), 3))
+        omega[1:-1] = 2.0 * quat_log(quat_make_continuous(quat_multiply(q_all[2:], quat_conjugate(q_all[:-2])))) / (2 * h)
+        omega[0] = 2.0 * quat_log(quat_multiply(q_all[1], quat_conjugate(q_all[0]))) / h
+        omega[-1] = 2.0 * quat_log(quat_multiply(q_all[-1], quat_conjugate(q_all[-2]))) / h
+        vel[:, 3:6] = omega
+        acc[:, 3:6] = np.gradient(omega, h, axis=0, edge_order=2)
+        vel[n_demo + 1:] = 0.0
+        acc[n_demo + 2:] = 0.0
+
+        s = phase(t_all, tau, alpha)
+        # "g - x" per dimension: the goal minus the state for position and gripper; the rotation
+        # vector e(q) = 2 log(g * conj(q)), which is the chart coordinate itself, for orientation.
+        err = raw[-1] - y_all
+        err[:, 3:6] = y_all[:, 3:6]
+        err0 = raw[-1] - raw[0]
+        err0[3:6] = e_raw[0]
+        f_target = (tau**2 * acc + d_gain * tau * vel) / k_gain - err + err0 * s[:, None]
+        design = basis_functions(basis, num_bases, log_phase(s)) * s[:, None]
+        weights, *_ = np.linalg.lstsq(design, f_target, rcond=None)
+        start_pose = np.concatenate([poses[0, :3], quats[0]])
+        goal_pose = np.concatenate([poses[-1, :3], goal_q])
+        return cls(basis, num_bases, k_gain, d_gain, alpha, tau, weights.T, start_pose, goal_pose,
+                   float(grippers[0]), float(grippers[-1]), duration)
+
+    # -- forcing term -----------------------------------------------------------------------------
+    def forcing(self, s: np.ndarray) -> np.ndarray:
+        """f(s) = sum_i w_i psi_i(s) s (4.4), (M, 7) for phases s (M,)."""
+        s = np.asarray(s, float).reshape(-1)
+        return (basis_functions(self.basis, self.num_bases, log_phase(np.maximum(s, 1e-300))) * s[:, None]) @ self.weights.T
+
+    @property
+    def nominal_duration_factor(self) -> float:
+        """Nominal duration / tau: the time at which the phase reaches 5%."""
+        return LN20 / self.alpha
+
+    # -- planning ---------------------------------------------------------------------------------
+    def plan(self, start_pose, start_gripper, goal_pose, goal_gripper, start_velocity=None, tau: float | None = None,
+             dt: float = 0.1, goal_threshold: float = 0.01, max_time: float | None = None, t0: float = 0.0,
+             goal_angle_threshold: float = DEFAULT_ANGLE_THRESHOLD,
+             goal_gripper_threshold: float = DEFAULT_GRIPPER_THRESHOLD) -> DmpPlanResult:
+        """Plan from the start state to the goal (thesis Ch. 4.4.4): timed points every ``dt`` seconds.
+
+        ``start_velocity`` (6,): linear and angular (torso frame) velocity, default zero.
+        ``tau``: temporal scaling (default the learned one; larger is slower). ``t0``: time already
+        elapsed in the movement (the phase starts at ``s(t0)``). Planning continues until the
+        nominal duration has passed and the position is within ``goal_threshold`` (m), the
+        orientation within ``goal_angle_threshold`` (rad) and the gripper within
+        ``goal_gripper_threshold`` (m) of the goal, or until ``max_time`` seconds of plan (default
+        ``3 tau``); ``at_goal`` is true only in the first case.
+        """
+        x0 = _check_pose(start_pose, "start pose")
+        g = _check_pose(goal_pose, "goal pose")
+        y0, gy = float(start_gripper), float(goal_gripper)
+        v0 = np.zeros(6) if start_velocity is None else np.asarray(start_velocity, float).reshape(-1)
+        tau = self.tau if tau is None or tau <= 0 else float(tau)
+        max_time = 3.0 * tau if max_time is None or max_time <= 0 else float(max_time)
+        for what, val in (("start gripper", y0), ("goal gripper", gy), ("tau", tau), ("dt", dt), ("t0", t0),
+                          ("goal threshold", goal_threshold), ("max time", max_time),
+                          ("goal angle threshold", goal_angle_threshold), ("goal gripper threshold", goal_gripper_threshold)):
+            if not math.isfinite(float(val)):
+                raise DataError(f"{what} is NaN or inf")
+        if v0.shape != (6,) or not np.all(np.isfinite(v0)):
+            raise DataError(f"start velocity must be 6 finite numbers (linear, angular), got {v0.tolist()}")
+        if goal_threshold <= 0:
+            raise DataError(f"goal threshold must be > 0 m, got {goal_threshold}")
+        if goal_angle_threshold <= 0 or goal_gripper_threshold <= 0:
+            raise DataError("goal angle and gripper thresholds must be > 0")
+        if dt <= 0 or dt > 1.0:
+            raise DataError(f"dt must be in (0, 1] s, got {dt}")
+        if t0 < 0:
+            raise DataError(f"t0 must be >= 0, got {t0}")
+        n_sub = max(1, int(math.ceil(dt / INTEGRATION_STEP - 1e-9)))
+        h = dt / n_sub
+        n_out = int(math.ceil(max_time / dt - 1e-9))
+        if n_out > 100_000:
+            raise DataError(f"plan of {max_time} s at dt={dt} s is too long ({n_out} points)")
+
+        # The quaternion goal's sign: the one nearest the start (shortest rotation).
+        gq = g[3:] if np.dot(g[3:], x0[3:]) >= 0 else -g[3:]
+        check_from = int(math.ceil(max(0.0, tau * self.nominal_duration_factor - t0) / dt - 1e-9))
+        out, n, at_goal = _integrate(
+            x0[:3].copy(), v0[:3] * tau, x0[3:].copy(), v0[3:] * tau, y0, g[:3].copy(), gq.copy(), gy,
+            np.ascontiguousarray(self.weights), BASES.index(self.basis), self.alpha, float(t0),
+            self.k_gain, self.d_gain, tau, h, n_sub, n_out, check_from,
+            float(goal_threshold), float(goal_angle_threshold), float(goal_gripper_threshold))
+        out = out[: n + 1]
+        poses = out[:, 0:7]
+        vel = np.hstack([out[:, 7:10], out[:, 10:13]]) / tau
+        res = DmpPlanResult(
+            times=dt * np.arange(n + 1), poses=poses, velocities=vel, grippers=out[:, 13].copy(), at_goal=bool(at_goal),
+            gripper_velocities=out[:, 14] / tau, position_error=float(np.linalg.norm(poses[-1, :3] - g[:3])),
+            orientation_error=float(quat_angle(poses[-1, 3:], g[3:])), gripper_error=abs(float(out[-1, 13]) - gy),
+            tau=tau, dt=float(dt))
+        return res
+
+    # -- serialization ----------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return {"format": DMP_FORMAT, "version": DMP_VERSION, "basis": self.basis, "num_bases": self.num_bases,
+                "k_gain": self.k_gain, "d_gain": self.d_gain, "alpha": self.alpha, "tau": self.tau,
+                "u_end": U_END, "forcing_dimensions": FORCING_DIMENSIONS,
+                "weights": self.weights.tolist(), "start_pose": self.start_pose.tolist(),
+                "goal_pose": self.goal_pose.tolist(), "start_gripper": self.start_gripper,
+                "goal_gripper": self.goal_gripper, "demo_duration": self.demo_duration}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "CartesianDmp":
+        try:
+            if d.get("format") != DMP_FORMAT:
+                raise DataError(f"not a Cartesian DMP (format {d.get('format')!r})")
+            if int(d.get("version", 0)) > DMP_VERSION or int(d.get("version", 0)) < 1:
+                raise DataError(f"Cartesian DMP version {d.get('version')} is not supported (<= {DMP_VERSION})")
+            if float(d.get("u_end", U_END)) != U_END:
+                raise DataError(f"Cartesian DMP basis domain {d.get('u_end')} differs from this version's {U_END}")
+            return cls(d["basis"], int(d["num_bases"]), d["k_gain"], d["d_gain"], d["alpha"], d["tau"],
+                       np.asarray(d["weights"], float), np.asarray(d["start_pose"], float),
+                       np.asarray(d["goal_pose"], float), d["start_gripper"], d["goal_gripper"], d["demo_duration"])
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, DataError):
+                raise
+            raise DataError(f"malformed Cartesian DMP: {exc}") from exc
+
+
+@njit(cache=True)
+def _qmul(a, b):
+    ax, ay, az, aw = a[0], a[1], a[2], a[3]
+    bx, by, bz, bw = b[0], b[1], b[2], b[3]
+    return np.array([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz])
+
+
+@njit(cache=True)
+def _rotvec(r):
+    """2 log(r) for a unit quaternion r (continuous for w < 0: angles up to 2 pi)."""
+    nv = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    if nv < 1e-12:
+        return np.array([2.0 * r[0], 2.0 * r[1], 2.0 * r[2]])
+    a = 2.0 * math.atan2(nv, r[3]) / nv
+    return np.array([a * r[0], a * r[1], a * r[2]])
+
+
+@njit(cache=True)
+def _forcing_at(weights, basis_code, s, f):
+    """f(s) = sum_i w_i psi_i(u(s)) s into ``f`` (7,): same bases as :func:`basis_functions`."""
+    nb = weights.shape[1]
+    u = min(max(-math.log(s) / LN20, 0.0), U_END)
+    psi = np.empty(nb)
+    if basis_code == 0:  # Fourier: cos(i theta) by the Chebyshev recurrence
+        theta = math.pi * u / U_END
+        c1 = math.cos(theta)
+        for i in range(nb):
+            if i == 0:
+                psi[i] = 1.0
+            elif i == 1:
+                psi[i] = c1
+            else:
+                psi[i] = 2.0 * c1 * psi[i - 1] - psi[i - 2]
+    else:
+        width = U_END / max(nb - 1, 1)
+        total = 0.0
+        for i in range(nb):
+            c = U_END * i / max(nb - 1, 1)
+            psi[i] = math.exp(-0.5 * ((u - c) / width) ** 2)
+            total += psi[i]
+        for i in range(nb):
+            psi[i] /= total
+    for j in range(weights.shape[0]):
+        acc = 0.0
+        for i in range(nb):
+            acc += weights[j, i] * psi[i]
+        f[j] = acc * s
+
+
+@njit(cache=True)
+def _integrate(x, v, q, eta, y, goal_x, goal_q, goal_y, weights, basis_code, alpha, t0, K, D, tau, h, n_sub, n_out,
+               check_from, thr_x, thr_a, thr_y):
+    """Semi-implicit Euler integration of eqs. 4.1-4.3 (and the quaternion system); see the module docstring."""
+    out = np.zeros((n_out + 1, 15))
+    f = np.zeros(weights.shape[0])
+    yv = 0.0
+    x0 = x.copy()
+    y0 = y
+    qc = np.array([-q[0], -q[1], -q[2], q[3]])
+    r = _qmul(goal_q, qc)
+    e0 = _rotvec(r)
+    r_prev = r
+    at_goal = False
+    out[0, 0:3] = x
+    out[0, 3:7] = q
+    out[0, 7:10] = v
+    out[0, 10:13] = eta
+    out[0, 13] = y
+    out[0, 14] = yv
+    k = 0
+    n = 0
+    for step in range(1, n_out + 1):
+        for _ in range(n_sub):
+            sk = math.exp(-alpha * (t0 + k * h) / tau)
+            _forcing_at(weights, basis_code, sk, f)
+            qc = np.array([-q[0], -q[1], -q[2], q[3]])
+            r = _qmul(goal_q, qc)
+            if r[0] * r_prev[0] + r[1] * r_prev[1] + r[2] * r_prev[2] + r[3] * r_prev[3] < 0.0:
+                r = -r
+            r_prev = r
+            e = _rotvec(r)
+            for j in range(3):
+                v[j] += h / tau * (K * (goal_x[j] - x[j]) - D * v[j] - K * (goal_x[j] - x0[j]) * sk + K * f[j])
+                x[j] += h / tau * v[j]
+                eta[j] += h / tau * (K * e[j] - D * eta[j] - K * e0[j] * sk + K * f[3 + j])
+            yv += h / tau * (K * (goal_y - y) - D * yv - K * (goal_y - y0) * sk + K * f[6])
+            y += h / tau * yv
+            half = 0.5 * h / tau
+            wx, wy, wz = half * eta[0], half * eta[1], half * eta[2]
+            nw = math.sqrt(wx * wx + wy * wy + wz * wz)
+            sc = math.sin(nw) / nw if nw > 1e-12 else 1.0
+            dq = np.array([sc * wx, sc * wy, sc * wz, math.cos(nw)])
+            q = _qmul(dq, q)
+            q = q / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+            k += 1
+        out[step, 0:3] = x
+        out[step, 3:7] = q
+        out[step, 7:10] = v
+        out[step, 10:13] = eta
+        out[step, 13] = y
+        out[step, 14] = yv
+        n = step
+        if step >= check_from:
+            dx = math.sqrt((x[0] - goal_x[0]) ** 2 + (x[1] - goal_x[1]) ** 2 + (x[2] - goal_x[2]) ** 2)
+            d = abs(q[0] * goal_q[0] + q[1] * goal_q[1] + q[2] * goal_q[2] + q[3] * goal_q[3])
+            ang = 2.0 * math.acos(min(1.0, d))
+            if dx <= thr_x and ang <= thr_a and abs(y - goal_y) <= thr_y:
+                at_goal = True
+                break
+    return out, n, at_goal
