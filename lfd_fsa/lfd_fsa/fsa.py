@@ -181,6 +181,7 @@ class Fsa:
         self.settings = dict(settings or {})
         self.notes = list(notes)
         self.source = dict(source or {})
+        self._edges: dict[tuple[str, str], int] | None = None
         self._node_of: list[str] = [""] * len(exemplars)
         for n in self.nodes.values():
             for i in n.members:
@@ -219,12 +220,15 @@ class Fsa:
 
     def edges(self) -> dict[tuple[str, str], int]:
         """(from, to) -> number of exemplar transitions supporting it, in deterministic order."""
-        c: Counter = Counter()
-        for seq in self.sequences:
-            names = [START] + [self._node_of[i] for i in seq.exemplars] + [END]
-            for a, b in zip(names[:-1], names[1:]):
-                c[(a, b)] += 1
-        return {k: c[k] for k in sorted(c, key=lambda e: (node_sort_key(e[0], self.nodes), node_sort_key(e[1], self.nodes)))}
+        if self._edges is None:
+            c: Counter = Counter()
+            for seq in self.sequences:
+                names = [START] + [self._node_of[i] for i in seq.exemplars] + [END]
+                for a, b in zip(names[:-1], names[1:]):
+                    c[(a, b)] += 1
+            order = sorted(c, key=lambda e: (node_sort_key(e[0], self.nodes), node_sort_key(e[1], self.nodes)))
+            self._edges = {k: c[k] for k in order}
+        return dict(self._edges)
 
     def successors(self, name: str) -> list[str]:
         self.node(name)

@@ -26,9 +26,11 @@ names follow from the demonstration sequences, so the neighbours of a split node
 Order (deterministic): nodes are visited in :func:`lfd_fsa.fsa.node_sort_key` order (arm, motion
 category, split tag); a node's parents are sorted the same way, and the bipartitions are enumerated
 by the size of P_in (1, 2, ..., p//2; for an even p at size p/2 only those with P_in holding the
-first parent, so each bipartition appears once), combinations in lexicographic order. Per
-bipartition the criteria are tried in the order (a), (b), (c); the first bipartition for which one
-holds is applied, recording that criterion, and the scan restarts from the first node. It ends when
+first parent, so each bipartition appears once), combinations in lexicographic order. The
+criteria are tried criterion-major: every bipartition by (a) first, then every one by (b), then by
+(c), so that disjoint frames or successors (direct semantic evidence) win over a difference in
+length distributions; the first (criterion, bipartition) that holds is applied, recording the
+criterion, and the scan restarts from the first node. It ends when
 a full pass splits nothing. Every split leaves two non-empty nodes, so there are at most
 |exemplars| - |motion categories| splits.
 
@@ -127,13 +129,19 @@ def _find_split(fsa: Fsa, alpha: float, max_bipartitions: int, criteria: Sequenc
                     f"{max_bipartitions} (smallest P_in first) were examined")
             if note not in notes:
                 notes.append(note)
+        parts = []
         for p_in, p_out in bipartitions(parents, max_bipartitions):
             pin = set(p_in)
-            e_in = [i for i in members if prev[i] in pin]
-            e_out = [i for i in members if prev[i] not in pin]
-            verdict = split_criterion(fsa, e_in, e_out, alpha, criteria)
-            if verdict is None:
-                continue
+            parts.append((p_in, p_out, [i for i in members if prev[i] in pin], [i for i in members if prev[i] not in pin]))
+        verdict = None
+        for criterion in criteria:              # criterion-major: all bipartitions by (a), then (b), then (c)
+            for p_in, p_out, e_in, e_out in parts:
+                verdict = split_criterion(fsa, e_in, e_out, alpha, (criterion,))
+                if verdict is not None:
+                    break
+            if verdict is not None:
+                break
+        if verdict is not None:
             criterion, z, p = verdict
             tag_a, tag_b = node.split_tag + "A", node.split_tag + "B"
             a = FsaNode(node_name(node.arm, node.motion_category, tag_a), node.arm, node.motion_category, tag_a, tuple(e_in))

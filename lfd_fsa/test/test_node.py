@@ -115,3 +115,22 @@ def test_fsa_node_loads_fsa_path_at_start(ros_node, start_node, tmp_path):
             method=method, current_node=START, observation=observation_to_msg(demos[0].observation(0))), 30)
         assert res.success, res.message
         assert res.next_node == expected and res.exemplar.segment.demo_id == "demo_00"
+
+
+def test_second_build_while_busy_is_refused(ros_context):
+    from lfd_msgs.srv import BuildFsa
+
+    from lfd_fsa.node import FsaServer
+
+    node = FsaServer()
+    try:
+        node._busy.acquire()
+        res = node._on_build(BuildFsa.Request(), BuildFsa.Response())
+        assert not res.success and "busy" in res.message
+        node._busy.release()
+        res = node._on_build(BuildFsa.Request(), BuildFsa.Response())
+        assert not res.success and "no demonstrations" in res.message
+        assert node._busy.acquire(blocking=False)      # released after the failed build
+        node._busy.release()
+    finally:
+        node.destroy_node()

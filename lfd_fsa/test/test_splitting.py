@@ -155,3 +155,30 @@ def test_bipartition_cap_is_noted():
     demos, seg = synthetic_task(specs)
     split = semantic_split(build_fsa(demos, seg), max_bipartitions=5)
     assert any("R9" in n and "63 bipartitions" in n for n in split.notes)
+
+
+def test_frame_and_successor_evidence_win_over_length():
+    # L1 after START (10 steps, leg), after L6 (10 steps, leg), after L4 (12 steps, table).
+    # The length test would already split {START} | {L4, L6} (the smallest P_in comes first),
+    # but disjoint frames ({L4} | {START, L6}) are examined first, criterion-major.
+    main = ["L1/leg/10", "L2/leg/8", "L4/torso/9", "L1/table/12", "L3/table/8", "L4/torso/9"]
+    specs = [main] * 6 + [["L6/torso/7"] + main] * 6
+    demos, seg = synthetic_task(specs)
+    basic = build_fsa(demos, seg)
+    from lfd_fsa.splitting import split_criterion
+    ex = basic.exemplars
+    after_start = [i for i in basic.node("L1").members if ex[i].previous_node == START]
+    rest = [i for i in basic.node("L1").members if ex[i].previous_node != START]
+    assert split_criterion(basic, after_start, rest)[0] == "length"
+    split = semantic_split(basic)
+    assert [(s.node, s.criterion, s.parents_in, s.parents_out) for s in split.splits] == [
+        ("L1", "frame", ("L4",), ("START", "L6")), ("L4", "successor", ("L2",), ("L3",))]
+    # with the successor test only (an ablation), (b) splits L1 by the same parents
+    only_successor = semantic_split(basic, criteria=("successor",))
+    assert [(s.node, s.criterion, s.parents_in) for s in only_successor.splits][0] == ("L1", "successor", ("L4",))
+    # with the length test only, L1 splits {START} | {L4, L6} first
+    only_length = semantic_split(basic, criteria=("length",))
+    assert (only_length.splits[0].node, only_length.splits[0].criterion, only_length.splits[0].parents_in) == (
+        "L1", "length", ("START",))
+    with pytest.raises(ValueError, match="unknown splitting criteria"):
+        semantic_split(basic, criteria=("colour",))
