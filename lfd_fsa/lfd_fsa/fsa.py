@@ -49,7 +49,7 @@ def node_name(arm: int, motion_category: int, split_tag: str = "") -> str:
     return f"{base}-{split_tag}" if split_tag else base
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Exemplar:
     """One demonstration segment stored at an FSA node (thesis Ch. 5.3.2).
 
@@ -91,6 +91,21 @@ class Exemplar:
     @property
     def coordinate_frame(self) -> str:
         return self.segment.coordinate_frame
+
+    @property
+    def key(self) -> tuple:
+        """(demo_id, arm, start, end): which demonstration steps this exemplar is."""
+        s = self.segment
+        return (s.demo_id, s.arm, s.start, s.end)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Exemplar):
+            return NotImplemented
+        return (self.key, self.motion_category, self.coordinate_frame, self.previous_node, self.next_node) == (
+            other.key, other.motion_category, other.coordinate_frame, other.previous_node, other.next_node)
+
+    def __hash__(self) -> int:
+        return hash((self.key, self.previous_node, self.next_node))
 
     def __repr__(self) -> str:
         s = self.segment

@@ -92,3 +92,14 @@ def test_bad_input_gets_a_clear_error():
                                2, 0.0, 0)
     with pytest.raises(DataError, match="overlap"):
         build_fsa(demos[:1], overlapping)
+
+
+def test_exemplars_compare_by_the_steps_they_are():
+    import dataclasses
+
+    demos, seg = synthetic_task([["L1/leg/5", "L2/leg/4"]], seed=3)
+    a = build_fsa(demos, seg).exemplars[0]
+    b = build_fsa(demos, seg).exemplars[0]
+    assert a is not b and a == b and hash(a) == hash(b) and len({a, b}) == 1
+    assert a.key == ("demo_00", ARM_LEFT, 0, 4)
+    assert a != dataclasses.replace(a, next_node="R9")
