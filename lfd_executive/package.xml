@@ -17,6 +17,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>lfd_segmentation</exec_depend>
+  <exec_depend>lfd_sim_bridge</exec_depend>
   <exec_depend>lfd_frames</exec_depend>
   <exec_depend>lfd_fsa</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -1,0 +1,145 @@
+"""The learning pipeline: demonstrations -> segmentation -> frames -> DMP exemplars -> FSA.
+
+Thesis Algorithm 5 steps 1-4 (and Algorithm 4 steps 1-3): segment with the BP-AR-HMM (per arm,
+forced breaks at arm switches), detect each segment's coordinate frame, learn a DMP for every
+segment, build the FSA and split it semantically. Pure core: no rclpy.
+"""
+from __future__ import annotations
+
+import pathlib
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+from lfd_data import DataError, Demonstration
+
+from lfd_executive.task_model import TaskModel, exemplar_key
+
+
+@dataclass
+class LearningConfig:
+    chains: int = 10                 # thesis: 10 chains x 1000 iterations
+    iterations: int = 1000
+    seed: int = 0
+    jobs: int = 0                    # parallel chain processes (0 = all cores)
+    frame_threshold: float = 0.0     # metres (<= 0: lfd_frames' default)
+    dmp_basis: str = "fourier"
+    dmp_num_bases: int = 0           # 0: the DMP's default
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class LearningProgress:
+    stage: str                       # "segment", "frames", "dmp", "fsa", "write", "done"
+    fraction: float
+    message: str
+    chain: int = 0
+    iteration: int = 0
+    total_iterations: int = 0
+    log_likelihood: float = 0.0
+    num_modes: int = 0
+
+
+class LearningCancelled(RuntimeError):
+    pass
+
+
+def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
+               progress: Callable[[LearningProgress], None] | None = None,
+               cancel: threading.Event | None = None, task_name: str = "") -> TaskModel:
+    """Learn a task model from demonstrations (Algorithm 5 steps 1-4)."""
+    from lfd_executive.dmp import CartesianDmp
+    from lfd_frames import detect_frames
+    from lfd_fsa import build_fsa, semantic_split
+    from lfd_segmentation import SegmentationCancelled, SegmentationConfig, segment_demonstrations
+
+    config = config or LearningConfig()
+    report = progress or (lambda p: None)
+    if not demos:
+        raise DataError("no demonstrations to learn from")
+    ids = [d.demo_id for d in demos]
+    if len(set(ids)) != len(ids):
+        raise DataError(f"duplicate demonstration ids: {sorted({i for i in ids if ids.count(i) > 1})}")
+    objects = demos[0].object_ids
+    for d in demos:
+        d.validate()
+        if d.object_ids != objects:
+            raise DataError(f"demonstration {d.demo_id!r} has objects {d.object_ids}, others {objects}")
+    task_name = task_name or demos[0].task_name
+
+    def check_cancel():
+        if cancel is not None and cancel.is_set():
+            raise LearningCancelled("learning cancelled")
+
+    # 1. segmentation (the bulk of the time: 0..0.8 of the progress)
+    seg_config = SegmentationConfig(chains=config.chains, iterations=config.iterations, seed=config.seed,
+                                    **({"jobs": config.jobs} if config.jobs else {}))
+
+    def seg_progress(p):
+        total = max(1, p.total_iterations * config.chains)
+        done = p.chain * p.total_iterations + p.iteration
+        report(LearningProgress("segment", 0.8 * min(1.0, done / total),
+                                f"segmenting: chain {p.chain} iteration {p.iteration}/{p.total_iterations}",
+                                p.chain, p.iteration, p.total_iterations, p.log_likelihood, p.num_modes))
+
+    report(LearningProgress("segment", 0.0, f"segmenting {len(demos)} demonstrations"))
+    try:
+        segmentation = segment_demonstrations(demos, seg_config, progress=seg_progress, cancel=cancel)
+    except SegmentationCancelled as exc:
+        raise LearningCancelled(str(exc)) from exc
+    check_cancel()
+
+    # 2. coordinate frames
+    report(LearningProgress("frames", 0.8, "detecting coordinate frames"))
+    kwargs = {"distance_threshold": config.frame_threshold} if config.frame_threshold > 0 else {}
+    segmentation, decisions = detect_frames(demos, segmentation, **kwargs)
+    check_cancel()
+
+    # 3. a DMP per segment (exemplar)
+    report(LearningProgress("dmp", 0.85, "learning a DMP per segment"))
+    by_id = {d.demo_id: d for d in demos}
+    dmps = {}
+    dmp_kwargs = {"basis": config.dmp_basis}
+    if config.dmp_num_bases:
+        dmp_kwargs["num_bases"] = config.dmp_num_bases
+    for seg in segmentation.segments():
+        d = by_id[seg.demo_id]
+        sl = slice(seg.start, seg.end + 1)
+        if seg.length < 3:
+            continue  # too short for a DMP; the FSA never picks such an exemplar (see lfd_fsa)
+        dmp = CartesianDmp.fit(d.times[sl] - d.times[seg.start], d.ee_pose(seg.arm)[sl], d.gripper(seg.arm)[sl], **dmp_kwargs)
+        dmps[exemplar_key(seg)] = dmp.to_dict()
+    check_cancel()
+
+    # 4. FSA and semantic splitting
+    report(LearningProgress("fsa", 0.9, "building the FSA and splitting it semantically"))
+    fsa_basic = build_fsa(demos, segmentation)
+    fsa_split = semantic_split(fsa_basic)
+    return TaskModel(task_name=task_name, demonstrations=list(demos), segmentation=segmentation,
+                     frame_decisions=[_decision_dict(x) for x in decisions], dmps=dmps,
+                     fsa_basic=fsa_basic, fsa_split=fsa_split, seed=config.seed, config=asdict(config))
+
+
+def _decision_dict(decision) -> dict:
+    return asdict(decision) if hasattr(decision, "__dataclass_fields__") else dict(decision)
+
+
+def write_model(model: TaskModel, model_dir: str | pathlib.Path, overwrite: bool = False,
+                progress: Callable[[LearningProgress], None] | None = None) -> pathlib.Path:
+    """Write the model files and its pictures (segmentation plot, FSA before/after splitting)."""
+    from lfd_segmentation.plot import plot_segmentation
+
+    report = progress or (lambda p: None)
+    report(LearningProgress("write", 0.95, f"writing the model to {model_dir}"))
+    root = pathlib.Path(model_dir)
+    if (root / "model.json").exists() and not overwrite:
+        raise DataError(f"{root} already holds a model; choose another directory or allow overwriting")
+    root.mkdir(parents=True, exist_ok=True)
+    plot_segmentation(model.demonstrations, model.segmentation, str(root / "segmentation.png"))
+    model.fsa_basic.render(str(root / "fsa_basic.png"))
+    model.fsa_split.render(str(root / "fsa.png"))
+    model.pictures = {"segmentation": "segmentation.png", "fsa_basic": "fsa_basic.png", "fsa": "fsa.png"}
+    model.save(root, overwrite=True)
+    report(LearningProgress("done", 1.0, f"model written to {root}"))
+    return root

@@ -1,0 +1,154 @@
+"""learning_node: learn a task (segment -> frames -> DMPs -> FSA) as a ROS service and action.
+
+- service ``/lfd/learn_task`` (lfd_msgs/srv/LearnTask), what users call with ``ros2 service call``;
+- action ``/lfd/learn_task`` (lfd_msgs/action/LearnTask) with progress feedback and cancel;
+- progress on ``/lfd/learning/progress`` (lfd_msgs/msg/Progress) while it works.
+
+One learning job at a time: a request while busy is rejected with the reason.
+"""
+from __future__ import annotations
+
+import os
+import threading
+import traceback
+
+import rclpy
+from lfd_msgs.action import LearnTask as LearnTaskAction
+from lfd_msgs.msg import Progress
+from lfd_msgs.srv import LearnTask
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from lfd_data import DataError
+from lfd_data.bags import load_demonstrations
+from lfd_data.conversions import demonstration_from_msg, segmentation_to_msg
+
+from lfd_executive.learning import LearningCancelled, LearningConfig, LearningProgress, learn_task, write_model
+
+
+class LearningNode(Node):
+    def __init__(self) -> None:
+        super().__init__("learning_node")
+        self.declare_parameter("chains", 10)
+        self.declare_parameter("iterations", 1000)
+        self.declare_parameter("seed", 0)
+        self.declare_parameter("jobs", 0)
+        self.declare_parameter("frame_threshold", 0.0)
+        self.declare_parameter("dmp_basis", "fourier")
+        self._busy = threading.Lock()
+        self._progress_pub = self.create_publisher(Progress, "/lfd/learning/progress", 10)
+        work = ReentrantCallbackGroup()
+        self.create_service(LearnTask, "/lfd/learn_task", self._on_service, callback_group=work)
+        self._action = ActionServer(self, LearnTaskAction, "/lfd/learn_task", execute_callback=self._on_action,
+                                    goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+                                    callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info("ready: service and action /lfd/learn_task")
+
+    # -- the job ----------------------------------------------------------------------------
+    def _config(self, request) -> LearningConfig:
+        p = lambda name: self.get_parameter(name).value  # noqa: E731
+        return LearningConfig(chains=int(request.chains or p("chains")), iterations=int(request.iterations or p("iterations")),
+                              seed=int(request.seed if request.seed >= 0 else p("seed")), jobs=int(p("jobs")),
+                              frame_threshold=float(p("frame_threshold")), dmp_basis=str(p("dmp_basis")))
+
+    def _learn(self, request, response, feedback=None, cancel: threading.Event | None = None):
+        def progress(p: LearningProgress) -> None:
+            msg = Progress(task="learn", stage=p.stage, chain=p.chain, iteration=p.iteration, total_iterations=p.total_iterations,
+                           log_likelihood=float(p.log_likelihood), num_motion_categories=p.num_modes, fraction=float(p.fraction),
+                           message=p.message)
+            msg.header.stamp = self.get_clock().now().to_msg()
+            self._progress_pub.publish(msg)
+            if feedback is not None:
+                feedback(msg)
+
+        try:
+            if not request.model_dir:
+                raise DataError("model_dir is empty: say where to write the model")
+            if os.path.exists(os.path.join(request.model_dir, "model.json")) and not request.overwrite:
+                raise DataError(f"{request.model_dir} already holds a model (set overwrite to replace it)")
+            demos = [demonstration_from_msg(m) for m in request.demonstrations]
+            demos += load_demonstrations(list(request.bag_paths)) if request.bag_paths else []
+            config = self._config(request)
+            self.get_logger().info(f"learning from {len(demos)} demonstrations, {config.chains} chains x "
+                                   f"{config.iterations} iterations, seed {config.seed}")
+            model = learn_task(demos, config, progress=progress, cancel=cancel)
+            root = write_model(model, request.model_dir, overwrite=request.overwrite, progress=progress)
+            response.success, response.message, response.model_dir = True, f"model written to {root}", str(root)
+            response.segmentation = segmentation_to_msg(model.segmentation)
+            from lfd_fsa.conversions import fsa_to_msg
+
+            response.fsa = fsa_to_msg(model.fsa_split)
+        except LearningCancelled as exc:
+            response.success, response.message = False, str(exc)
+        except DataError as exc:
+            response.success, response.message = False, str(exc)
+        except Exception as exc:  # never let a bad request take the node down
+            self.get_logger().error(traceback.format_exc())
+            response.success, response.message = False, f"learning failed: {type(exc).__name__}: {exc}"
+        return response
+
+    # -- front ends -------------------------------------------------------------------------
+    def _on_service(self, request, response):
+        if not self._busy.acquire(blocking=False):
+            response.success, response.message = False, "busy: a learning job is running; try again when it is done"
+            return response
+        try:
+            return self._learn(request, response)
+        finally:
+            self._busy.release()
+
+    def _on_goal(self, goal_request):
+        if self._busy.locked():
+            self.get_logger().warning("rejecting a learn goal: busy")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _on_action(self, goal_handle):
+        result = LearnTaskAction.Result()
+        if not self._busy.acquire(blocking=False):
+            goal_handle.abort()
+            result.success, result.message = False, "busy: a learning job is running"
+            return result
+        cancel = threading.Event()
+        watcher_done = threading.Event()
+
+        def watch_cancel():
+            while not watcher_done.wait(0.1):
+                if goal_handle.is_cancel_requested:
+                    cancel.set()
+                    return
+
+        threading.Thread(target=watch_cancel, daemon=True).start()
+        try:
+            self._learn(goal_handle.request, result, feedback=lambda m: goal_handle.publish_feedback(LearnTaskAction.Feedback(progress=m)),
+                        cancel=cancel)
+        finally:
+            watcher_done.set()
+            self._busy.release()
+        if cancel.is_set():
+            goal_handle.canceled()
+        elif result.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = LearningNode()
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,176 @@
+"""Task replay (thesis Algorithm 5 step 5; Algorithm 4 step 4 as the "fixed-order" method).
+
+From START: classify the current observation to choose the next node, choose the exemplar whose
+first observation is nearest, take its DMP, shift its goal by the exemplar's coordinate frame,
+plan from the robot's current state at 0.1 s resolution, execute, observe, transition; until END,
+a time-out, a stop or a failure. Pure core: the robot and the DMP planner are interfaces, so the
+same loop runs in-process (tests) and inside the executive node over DDS.
+
+Goal shifting (Ch. 5.3.3): "the goal is shifted ... so that the relative 6-DOF offset of the goal
+from the current origin of the coordinate frame is the same as it was in the exemplar". At replay
+the frame's current origin is observed when the primitive starts, so the exemplar's frame pose is
+taken at the exemplar's start too (for a static object start = end; for an object the skill itself
+moves, e.g. a grasp-and-lift, only the start pose is the one the skill was aimed at).
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from lfd_data import ARM_NAMES, DataError, Observation
+from lfd_data.model import FRAME_GRIPPER, FRAME_NONE, FRAME_TORSO, FRAME_WORLD
+
+from lfd_executive.task_model import TaskModel, exemplar_key
+
+METHODS = ("fsa-split", "fsa-basic", "asm", "fixed-order")
+END = "END"
+
+
+class Robot(Protocol):
+    def observe(self) -> Observation: ...
+
+    def execute_plan(self, arm: int, plan, cancel: threading.Event | None) -> tuple[bool, str]: ...
+
+    def stop(self) -> None: ...
+
+
+class Planner(Protocol):
+    def plan(self, dmp: dict, arm: int, start_pose: np.ndarray, start_gripper: float, goal_pose: np.ndarray,
+             goal_gripper: float, dt: float, goal_threshold: float, max_time: float): ...
+
+
+class CorePlanner:
+    """Plans with lfd_executive.dmp in-process."""
+
+    def plan(self, dmp, arm, start_pose, start_gripper, goal_pose, goal_gripper, dt, goal_threshold, max_time):
+        from lfd_executive.dmp import CartesianDmp
+
+        return CartesianDmp.from_dict(dmp).plan(start_pose, start_gripper, goal_pose, goal_gripper, dt=dt,
+                                                goal_threshold=goal_threshold, max_time=max_time)
+
+
+@dataclass
+class PrimitiveRecord:
+    """One executed primitive (mirrors lfd_msgs/msg/PrimitiveExecution)."""
+
+    node: str
+    exemplar: str
+    coordinate_frame: str
+    arm: int
+    planned_goal: list[float]
+    planned_gripper: float
+    plan_points: int
+    success: bool
+    detail: str
+
+
+@dataclass
+class ReplayResult:
+    success: bool                     # reached END
+    message: str
+    executed: list[PrimitiveRecord] = field(default_factory=list)
+    duration: float = 0.0
+
+
+class ReplayStopped(RuntimeError):
+    pass
+
+
+def shifted_goal(model: TaskModel, exemplar, observation: Observation) -> tuple[np.ndarray, float]:
+    """The exemplar's goal (pose, gripper), shifted by its coordinate frame (see module docstring)."""
+    from lfd_frames import shift_goal
+
+    seg = exemplar.segment
+    demo = model.demonstration(seg.demo_id)
+    goal = demo.ee_pose(seg.arm)[seg.end].copy()
+    gripper = float(demo.gripper(seg.arm)[seg.end])
+    frame = seg.coordinate_frame or FRAME_NONE
+    if frame in (FRAME_TORSO, FRAME_NONE, FRAME_WORLD):
+        return goal, gripper  # the torso is the planning frame; world is fixed to it here
+    if frame == FRAME_GRIPPER:
+        demo_frame = demo.ee_pose(seg.arm)[seg.start]
+        current_frame = observation.ee_pose(seg.arm)
+    else:
+        if frame not in observation.object_ids:
+            raise DataError(f"exemplar {exemplar_key(seg)} is in the frame of {frame!r}, which is not observed now "
+                            f"(seen: {observation.object_ids})")
+        demo_frame = demo.object_pose(frame, seg.start)
+        current_frame = observation.object_pose(frame)
+    return np.asarray(shift_goal(goal, frame, demo_frame, current_frame), float), gripper
+
+
+class TaskReplayer:
+    """Replays a learned task with one sequencing method."""
+
+    def __init__(self, model: TaskModel, robot: Robot, planner: Planner | None = None, method: str = "fsa-split",
+                 dt: float = 0.1, goal_threshold: float = 0.01, max_primitives: int = 0) -> None:
+        from lfd_fsa import make_sequencer
+
+        if method not in METHODS:
+            raise DataError(f"unknown sequencing method {method!r}; choose one of {', '.join(METHODS)}")
+        self.model, self.robot, self.method = model, robot, method
+        self.planner = planner or CorePlanner()
+        self.dt, self.goal_threshold = dt, goal_threshold
+        longest = max((len([s for s in model.segmentation.segments() if s.demo_id == d.demo_id]) for d in model.demonstrations), default=1)
+        self.max_primitives = max_primitives or 3 * longest
+        self.sequencer = make_sequencer(method, fsa_basic=model.fsa_basic, fsa_split=model.fsa_split,
+                                        demos=model.demonstrations)
+
+    def run(self, timeout: float = 300.0, progress: Callable[[PrimitiveRecord, int], None] | None = None,
+            cancel: threading.Event | None = None) -> ReplayResult:
+        start = time.monotonic()
+        executed: list[PrimitiveRecord] = []
+
+        def result(ok: bool, message: str) -> ReplayResult:
+            return ReplayResult(ok, message, executed, time.monotonic() - start)
+
+        self.sequencer.reset()
+        try:
+            observation = self.robot.observe()
+            node = self.sequencer.start(observation)
+            while node != END:
+                if cancel is not None and cancel.is_set():
+                    self.robot.stop()
+                    return result(False, f"stopped before {node}")
+                if time.monotonic() - start > timeout:
+                    self.robot.stop()
+                    return result(False, f"time-out after {timeout:.0f} s, before {node}")
+                if len(executed) >= self.max_primitives:
+                    return result(False, f"gave up after {len(executed)} primitives without reaching END (a loop?)")
+                record = self._execute_node(node, observation, cancel)
+                executed.append(record)
+                if progress is not None:
+                    progress(record, len(executed))
+                if not record.success:
+                    return result(False, f"primitive {node} failed: {record.detail}")
+                observation = self.robot.observe()
+                node = self.sequencer.next_node(node, observation)
+        except DataError as exc:
+            self.robot.stop()
+            return result(False, str(exc))
+        return result(True, f"reached END after {len(executed)} primitives")
+
+    def _execute_node(self, node: str, observation: Observation, cancel) -> PrimitiveRecord:
+        exemplar = self.sequencer.choose_exemplar(node, observation)
+        seg = exemplar.segment
+        key = exemplar_key(seg)
+        if key not in self.model.dmps:
+            raise DataError(f"exemplar {key} of node {node} has no DMP (segment too short?)")
+        goal, goal_gripper = shifted_goal(self.model, exemplar, observation)
+        demo_duration = float(self.model.dmps[key].get("demo_duration", 0.0) or 0.0)
+        max_time = max(3.0, 3.0 * demo_duration)
+        plan = self.planner.plan(self.model.dmps[key], seg.arm, observation.ee_pose(seg.arm), observation.gripper(seg.arm),
+                                 goal, goal_gripper, self.dt, self.goal_threshold, max_time)
+        record = PrimitiveRecord(node=node, exemplar=key, coordinate_frame=seg.coordinate_frame or FRAME_NONE, arm=seg.arm,
+                                 planned_goal=[float(x) for x in goal], planned_gripper=goal_gripper,
+                                 plan_points=len(plan.times), success=False, detail="")
+        if not plan.at_goal:
+            record.detail = f"the DMP plan did not reach the goal within {max_time:.1f} s"
+            return record
+        ok, detail = self.robot.execute_plan(seg.arm, plan, cancel)
+        record.success, record.detail = ok, detail or f"{ARM_NAMES[seg.arm]} arm: {len(plan.times)} points"
+        return record
