@@ -117,7 +117,8 @@ def layered_layout(fsa: "Fsa") -> tuple[dict[str, tuple[float, float]], dict[tup
             elif state[nxt] == 0:
                 state[nxt] = 1
                 stack.append((nxt, iter(succ[nxt])))
-    dag = [(b, a) if (a, b) in reversed_edges else (a, b) for a, b in edges]
+    oriented = [(e, (e[1], e[0]) if e in reversed_edges else e) for e in edges]   # (original, drawn downwards)
+    dag = [d for _, d in oriented]
     preds = {n: [] for n in names}
     for a, b in dag:
         preds[b].append(a)
@@ -132,16 +133,16 @@ def layered_layout(fsa: "Fsa") -> tuple[dict[str, tuple[float, float]], dict[tup
     chains: dict[tuple[str, str], list[str]] = {}
     up: dict[str, list[str]] = {n: [] for n in names}
     down: dict[str, list[str]] = {n: [] for n in names}
-    for a, b in dag:
+    for orig, (a, b) in oriented:
         lo, hi = (a, b) if layer[a] < layer[b] else (b, a)
-        chain = [lo] + [f"\x00{a}\x00{b}\x00{k}" for k in range(layer[lo] + 1, layer[hi])] + [hi]
+        chain = [lo] + [f"\x00{orig[0]}\x00{orig[1]}\x00{k}" for k in range(layer[lo] + 1, layer[hi])] + [hi]
         for k, v in enumerate(chain[1:-1], start=layer[lo] + 1):
             layer[v] = k
             up[v], down[v] = [], []
         for u, v in zip(chain[:-1], chain[1:]):
             down[u].append(v)
             up[v].append(u)
-        chains[(a, b)] = chain
+        chains[orig] = chain
     rows: dict[int, list[str]] = {}
     for n in names + [v for c in chains.values() for v in c[1:-1]]:
         rows.setdefault(layer[n], []).append(n)
@@ -162,9 +163,8 @@ def layered_layout(fsa: "Fsa") -> tuple[dict[str, tuple[float, float]], dict[tup
         for i, n in enumerate(r):
             allpos[n] = (i - (len(r) - 1) / 2.0, float(k))
     routes = {}
-    for (a, b), chain in chains.items():
+    for orig, chain in chains.items():
         pts = [allpos[v] for v in chain]
-        orig = (b, a) if (b, a) in reversed_edges else (a, b)
         routes[orig] = pts if chain[0] == orig[0] else pts[::-1]
     return {n: allpos[n] for n in names}, routes, reversed_edges
 
@@ -244,9 +244,9 @@ def draw_matplotlib(fsa: "Fsa", path, title: str | None = None) -> None:
             rad = 0.35 if backward and (b, a) in routes else 0.0
             ax.add_patch(FancyArrowPatch(start, end, connectionstyle=f"arc3,rad={rad}", arrowstyle="-|>",
                                          mutation_scale=14, linewidth=1.1, color=colour, zorder=2))
-            mx, my = (start[0] + end[0]) / 2, (start[1] + end[1]) / 2
-            px, py = -(end[1] - start[1]), end[0] - start[0]
-            mx, my = mx + rad * px / 2, my + rad * py / 2
+            # arc3's control point is the midpoint + rad * (dy, -dx); the curve passes half-way to it
+            mx = (start[0] + end[0]) / 2 + rad * (end[1] - start[1]) / 2
+            my = (start[1] + end[1]) / 2 - rad * (end[0] - start[0]) / 2
         else:
             pts = [boundary(a, pts[1])] + pts[1:-1] + [boundary(b, pts[-2])]
             xs, ys = zip(*pts[:-1])

@@ -124,3 +124,18 @@ def test_cli_builds_both_fsas_and_pictures(tmp_path, fsas, capsys):
     rc = cli.run(parser.parse_args([bags[0], "-s", str(seg_path), "-o", str(out)]))
     assert rc == 1
     assert "demo_01" in capsys.readouterr().err
+
+
+def test_layout_with_self_loops_and_two_way_transitions(tmp_path):
+    specs = [["L1/leg/5", "L1/leg/6", "R2/table/5", "L3/torso/5", "R2/table/5"],
+             ["L1/leg/5", "R2/table/5", "L1/leg/5", "L3/torso/7", "R4/none/5"],
+             ["L3/torso/5", "R2/torso/4", "R4/none/5"]]
+    demos, seg = synthetic_task(specs, seed=2)
+    basic = build_fsa(demos, seg)
+    edges = basic.edges()
+    assert ("L1", "L1") in edges and ("L1", "R2") in edges and ("R2", "L1") in edges
+    pos, routes, reversed_edges = layered_layout(basic)
+    assert set(routes) == {e for e in edges if e[0] != e[1]}
+    for (a, b), pts in routes.items():
+        assert pts[0] == pos[a] and pts[-1] == pos[b]
+    assert render_fsa(basic, tmp_path / "loops.png", use_graphviz=False) == "matplotlib"

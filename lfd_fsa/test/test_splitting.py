@@ -182,3 +182,44 @@ def test_frame_and_successor_evidence_win_over_length():
         "L1", "length", ("START",))
     with pytest.raises(ValueError, match="unknown splitting criteria"):
         semantic_split(basic, criteria=("colour",))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_invariants_on_random_sequences(seed, tmp_path):
+    """Random segment sequences (self-loops, both arms, many parents): splitting keeps every exemplar
+    in exactly one node, only refines the basic nodes, and every edge count matches the sequences."""
+    import numpy as np
+
+    from lfd_fsa import Fsa
+
+    rng = np.random.default_rng(seed)
+    frames = ["leg", "table", "torso", "none"]
+    specs = []
+    for _ in range(int(rng.integers(3, 8))):
+        specs.append([f"{'LR'[int(rng.integers(0, 2))]}{int(rng.integers(1, 6))}/{frames[int(rng.integers(0, 4))]}/"
+                      f"{int(rng.integers(3, 15))}" for _ in range(int(rng.integers(1, 9)))])
+    demos, seg = synthetic_task(specs, seed=seed)
+    basic = build_fsa(demos, seg)
+    split = semantic_split(basic)
+    members = sorted(i for n in split.nodes.values() for i in n.members)
+    assert members == list(range(len(basic.exemplars)))
+    for n in split.nodes.values():
+        if not n.is_terminal:
+            assert {basic.node_of(i) for i in n.members} == {f"{'LR'[n.arm]}{n.motion_category}"}
+    assert sum(split.edges().values()) == sum(len(s.exemplars) + 1 for s in split.sequences)
+    for ex_i, ex in enumerate(split.exemplars):
+        assert ex.previous_node in split.nodes and ex.next_node in split.nodes
+    # no split criterion holds any more for a node with several parents
+    from lfd_fsa.splitting import bipartitions, split_criterion
+    for name, n in split.nodes.items():
+        if n.is_terminal:
+            continue
+        prev = {i: split.exemplars[i].previous_node for i in n.members}
+        for p_in, _ in bipartitions(sorted(set(prev.values()))):
+            e_in = [i for i in n.members if prev[i] in p_in]
+            e_out = [i for i in n.members if prev[i] not in p_in]
+            assert split_criterion(split, e_in, e_out) is None
+    assert semantic_split(split).splits == split.splits          # idempotent
+    split.save(tmp_path / "f.json")
+    assert Fsa.load(tmp_path / "f.json").to_json() == split.to_json()
+    split.render(tmp_path / "f.png")
