@@ -33,19 +33,19 @@ def configuration(rng) -> dict:
     return {"leg": rng.uniform([0.5, -0.3, 0.7], [0.7, 0.3, 0.7]), "table": rng.uniform([0.75, -0.3, 0.7], [0.9, 0.3, 0.7])}
 
 
-def trial(seq, fsa_truth_nodes, demo, segments_truth) -> bool:
-    """Run one replay against the ground-truth demonstration ``demo`` (true motion categories ``segments_truth``)."""
+def trial(seq, truth_segments, demo, segments_truth) -> int:
+    """Replay against the ground-truth demonstration ``demo`` (true (arm, motion category) per step in
+    ``segments_truth``); returns -1 on success, else the index of the first wrong decision (0 = at START)."""
     seq.reset()
     obs = demo.observation(0)
     node = seq.start(obs)
     for k, true_cat in enumerate(segments_truth):
         if node == END or seq.fsa.node(node).motion_category != true_cat[1] or seq.fsa.node(node).arm != true_cat[0]:
-            return False
+            return k
         seq.choose_exemplar(node, obs)
-        s = fsa_truth_nodes[k]
-        obs = demo.observation(s.end)
+        obs = demo.observation(truth_segments[k].end)
         node = seq.next_node(node, obs)
-    return node == END
+    return -1 if node == END else len(segments_truth)
 
 
 def main() -> int:
@@ -70,6 +70,7 @@ def main() -> int:
     methods = ["asm", "fsa-basic", "fsa-split", "fixed-order"]
     seqs = {m: make_sequencer(m, fsa_basic=basic, fsa_split=split, demos=demos) for m in methods}
     wins = {m: 0 for m in methods}
+    first_wrong: dict[str, dict[str, int]] = {m: {} for m in methods}
     decisions = {m: 0 for m in methods}
     elapsed = {m: 0.0 for m in methods}
     test_rng = np.random.default_rng(args.seed + 1)
@@ -81,12 +82,17 @@ def main() -> int:
         cats = [(s.arm, s.label) for s in truth]
         for m in methods:
             t = time.perf_counter()
-            wins[m] += trial(seqs[m], truth, tdemos[0], cats)
+            k_wrong = trial(seqs[m], truth, tdemos[0], cats)
+            wins[m] += k_wrong < 0
+            if k_wrong >= 0:
+                where = "START" if k_wrong == 0 else f"after {cats[k_wrong - 1][1]}"
+                first_wrong[m][where] = first_wrong[m].get(where, 0) + 1
             elapsed[m] += time.perf_counter() - t
             decisions[m] += len(truth) + 1
-    print(f"{'method':12s} {'success':>8s} {'per decision':>14s}")
+    print(f"{'method':12s} {'success':>8s} {'per decision':>14s}  first wrong decision (after motion category)")
     for m in methods:
-        print(f"{m:12s} {wins[m]:4d}/{args.trials:<4d} {1e6 * elapsed[m] / decisions[m]:10.1f} us")
+        where = ", ".join(f"{k}: {v}" for k, v in sorted(first_wrong[m].items()))
+        print(f"{m:12s} {wins[m]:4d}/{args.trials:<4d} {1e6 * elapsed[m] / decisions[m]:10.1f} us  {where}")
     # scale: build and split for many demonstrations
     for n in (20, 80, 320):
         pos = [configuration(rng) for _ in range(n)]

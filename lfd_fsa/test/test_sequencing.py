@@ -202,3 +202,12 @@ def test_bad_method_and_observations(task):
     with pytest.raises(DataError, match="no node"):
         seq.next_node("R99", obs)
     assert seq.next_node(END, obs) == END
+
+
+def test_object_order_of_the_observation_does_not_matter(task):
+    demos, basic, split = task
+    seq = make_sequencer("fsa-split", fsa_split=split)
+    obs = moved(demos[0].observation(0), leg_y=-0.25)
+    flipped = dataclasses.replace(obs, object_ids=obs.object_ids[::-1], object_poses=obs.object_poses[::-1].copy())
+    assert seq.start(flipped) == seq.start(obs) == "L6"
+    assert seq.nearest_exemplar("L6", flipped) == seq.nearest_exemplar("L6", obs)
