@@ -27,7 +27,7 @@ and likewise with ``omega, omega'`` and ``e(q(t))`` for orientation. ``g`` is th
 final state and ``tau`` is chosen so that the phase has decayed to 5% (95% convergence) at the
 demonstration's end ``T``: ``s(T) = exp(-alpha T / tau) = 0.05``, i.e. ``tau = alpha T / ln 20``
 (with the default ``alpha = ln 20``, ``tau = T``). The weights are the linear least-squares
-solution over a dense grid of target samples.
+solution (normal equations) over a dense grid of target samples.
 
 Derivatives of 10 Hz exemplars (typically 15-60 samples): each dimension is smoothed with a
 Savitzky-Golay filter (quadratic, 5-sample window = 0.5 s at 10 Hz; skipped below 5 samples),
@@ -156,6 +156,19 @@ def _check_pose(p, what: str) -> np.ndarray:
     return _check_pose_array(p[None], what)[0]
 
 
+def _least_squares(design: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Linear least squares ``argmin_w |design w - targets|^2`` via the normal equations.
+
+    The Gram matrix is formed with einsum (no multithreaded BLAS: on a busy machine OpenBLAS'
+    threads made ``lstsq`` 10-50x slower than this) and solved with a negligible ridge
+    (1e-10 of its mean diagonal) that only guards against exactly collinear bases.
+    """
+    gram = np.einsum("ki,kj->ij", design, design)
+    rhs = np.einsum("ki,kj->ij", design, targets)
+    ridge = 1e-10 * float(np.trace(gram)) / len(gram)
+    return np.linalg.solve(gram + ridge * np.eye(len(gram)), rhs)
+
+
 def _smooth(y: np.ndarray, window: int) -> np.ndarray:
     """Savitzky-Golay smoothing (quadratic) per column, pinned to the first and last samples."""
     T = len(y)
@@ -271,7 +284,7 @@ class CartesianDmp:
         err0[3:6] = e_raw[0]
         f_target = (tau**2 * acc + d_gain * tau * vel) / k_gain - err + err0 * s[:, None]
         design = basis_functions(basis, num_bases, log_phase(s)) * s[:, None]
-        weights, *_ = np.linalg.lstsq(design, f_target, rcond=None)
+        weights = _least_squares(design, f_target)
         start_pose = np.concatenate([poses[0, :3], quats[0]])
         goal_pose = np.concatenate([poses[-1, :3], goal_q])
         return cls(basis, num_bases, k_gain, d_gain, alpha, tau, weights.T, start_pose, goal_pose,
