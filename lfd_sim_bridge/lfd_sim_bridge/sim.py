@@ -31,12 +31,14 @@ API::
 Trajectories: ``times`` (N,) are seconds relative to the moment the trajectory is set; between
 samples the targets are interpolated linearly (positions) with the matching feed-forward velocity.
 
-Grasping (documented assist): friction alone (pads with friction 1.5 squeezing at up to 60 N)
-does most of the work, but to make lifts and carries reliable a fixed constraint is created
-between the palm and an object when the gripper is being closed (target opening below the
-current opening + 5 mm) and both finger pads touch that object; it is removed as soon as the
-gripper is commanded to open wider than it was when the grasp was made. The constraint's force
-is capped (``GRASP_MAX_FORCE``), so a collision can still tear the object out of the hand.
+Grasping (documented assist): the pads (friction 1.5, squeezing with up to 40 N) touch the object
+physically, but PyBullet's friction alone lets small objects slip and pivot in a parallel-jaw
+grip, so a fixed constraint is created between the palm and an object while the gripper is being
+closed (target below the current opening) as soon as both finger pads touch that object; from
+then on the pads hold at the object's surface instead of squeezing further, and the constraint is
+removed as soon as the gripper is commanded to open wider than it was when the grasp was made
+(+4 mm). The constraint's force is capped (``GRASP_MAX_FORCE``), so a collision can still tear the
+object out of the hand.
 
 Arms: the PR2's passive gravity counterbalance is not modelled; instead the position controllers
 get more torque than the published effort limits (``ARM_FORCE``), which keeps tracking within a
@@ -62,7 +64,7 @@ MARKER_DIR = DATA_DIR / "markers"
 QUAD_MESH = DATA_DIR / "marker_quad.obj"
 
 GRIPPER_MAX = 0.09
-FINGER_FORCE = 60.0
+FINGER_FORCE = 40.0
 FINGER_SPEED = 0.12          # m/s per finger
 ARM_FORCE = np.array([400.0, 400.0, 200.0, 200.0, 60.0, 60.0, 30.0])   # N m
 GRASP_MAX_FORCE = 200.0      # N
@@ -70,9 +72,10 @@ HEAD_JOINTS = ("head_pan_joint", "head_tilt_joint")
 FINGERS = ("gripper_l_finger_joint", "gripper_r_finger_joint")
 
 # Arms at the sides, out of the head camera's view (thesis Ch. 4.5.1: "the robot's arms at its
-# sides so that its field of view is unobstructed"): here stretched out sideways, beyond the
-# table and below the camera frustum, tool about 1.07 m to the side); right arm mirrored.
-HOME_LEFT = np.array([1.4, 0.6, 0.0, -0.6, 0.0, -0.6, 0.0])
+# sides so that its field of view is unobstructed"): here held out sideways beyond the table,
+# outside the camera frustum, gripper pointing down at torso (0.2, 0.9, -0.1), so reaches to the
+# table are near-pure translations of a top-down gripper); right arm mirrored.
+HOME_LEFT = np.array([1.64, -0.06, 1.39, -0.92, 1.63, -1.74, -2.42])
 MIRROR = np.array([-1, 1, -1, 1, -1, 1, -1], float)
 
 
@@ -264,8 +267,7 @@ class Pr2Sim:
                         self._traj[arm] = None
             pb.stepSimulation(physicsClientId=self._cid)
             self._steps += 1
-            if self._steps % 4 == 0:
-                self._update_grasps()
+            self._update_grasps()
 
     # -- joints ---------------------------------------------------------------------------------
     def arm_joint_names(self, arm) -> list[str]:
@@ -308,12 +310,14 @@ class Pr2Sim:
         if not np.isfinite(g):
             raise ValueError(f"gripper opening must be finite, got {opening_m!r}")
         self._gripper_target[a] = g
+        grasp = self._grasp[a]
+        if grasp is not None and g <= grasp[2] + 0.004:
+            return          # holding: the pads stay on the object (see the grasp assist above)
         for j in self._finger_idx[a]:
             pb.setJointMotorControl2(self._robot, j, pb.POSITION_CONTROL, targetPosition=g / 2,
                                      force=FINGER_FORCE, maxVelocity=FINGER_SPEED, positionGain=0.5,
                                      physicsClientId=self._cid)
-        grasp = self._grasp[a]
-        if grasp is not None and g > grasp[2] + 0.004:
+        if grasp is not None:
             pb.removeConstraint(grasp[0], physicsClientId=self._cid)
             self._grasp[a] = None
 
@@ -350,6 +354,12 @@ class Pr2Sim:
                     pb.changeConstraint(cons, maxForce=GRASP_MAX_FORCE, physicsClientId=c)
                     oid = next(k for k, v in self._bodies.items() if v == body)
                     self._grasp[a] = (cons, oid, opening)
+                    # stop squeezing: hold the pads on the object's surface
+                    for j in self._finger_idx[a]:
+                        pb.setJointMotorControl2(self._robot, j, pb.POSITION_CONTROL,
+                                                 targetPosition=max(0.0, opening / 2 - 0.001),
+                                                 force=FINGER_FORCE, maxVelocity=FINGER_SPEED,
+                                                 positionGain=0.5, physicsClientId=c)
                     break
 
     def _dynamic_bodies(self) -> set[int]:

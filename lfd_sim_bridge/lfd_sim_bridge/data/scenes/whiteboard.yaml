@@ -53,15 +53,15 @@ objects:
     marker: {id: 13, size: 0.04, offset: {position: [0.0, 0.067, 0.0015], quaternion: [0, 0, -0.70710678, 0.70710678]}}
   - id: marker_holder
     shape: container
-    size: [0.06, 0.06, 0.085]
-    wall: 0.006
+    size: [0.042, 0.042, 0.085]
+    wall: 0.006              # inner 0.030 m: the 0.024 m pen stands nearly upright
     rgba: [0.25, 0.30, 0.75, 1]
     mass: 0
     pose: {position: [0.58, 0.34], yaw_deg: 0}
-    marker: {id: 10, size: 0.042, face: front}
+    marker: {id: 10, size: 0.031, face: front}
   - id: marker
     shape: cylinder
-    size: [0.011, 0.15]      # radius, height
+    size: [0.012, 0.15]      # radius, height
     rgba: [0.85, 0.10, 0.10, 1]
     mass: 0.02
     friction: 1.0

@@ -1,0 +1,391 @@
+"""Scripted demonstrators standing in for the kinesthetic teacher (thesis Ch. 4.5.1: "we used
+hand-coded controllers to provide task demonstrations to the simulated robot").
+
+API::
+
+    motions = scripted_demonstration(task, scene_state_or_sim, rng, variant="", speed=1.0,
+                                     kinematics=None, from_current_state=False, arm="left", rate=50.0)
+    # -> list[ArmMotion], in time order; each ArmMotion(arm, times (N,), q (N, 7), gripper (N,))
+    #    is a joint-space trajectory (times in seconds from the start of the demonstration, first
+    #    sample at the arm's current configuration), plus the Cartesian plan (poses (N, 7), torso
+    #    frame) and the ground-truth step boundaries steps [(name, t_start, t_end)].
+    for m in motions: sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper)
+
+Tasks and variants:
+
+* ``"pick_and_place"`` (thesis Ch. 4.5.1): reach above the red block, descend, close, lift; return
+  home; reach above the green block, descend, open, lift; return home. Variant ``"fast"``: the same
+  at about 1.7x the speed (thesis: configuration 5 repeated configuration 1 at a higher speed).
+* ``"whiteboard"`` (thesis Ch. 4.5.3): reach the marker pen in its holder, grasp it and lift it out,
+  draw an X in the "robot" checkbox (two strokes), ignoring "male" and "female". Variant
+  ``"over_head"``: reach, grasp and lift as before, then lift the marker over the robot's head (the
+  thesis' one demonstration of a different task sharing the first skills).
+
+``scene_state_or_sim`` is a ``Pr2Sim`` (current joint angles, grippers, held object and ground-truth
+object poses), a ``Scene`` (robot at home, objects at the scene's poses) or a ``TeacherState``.
+
+Human-like variation, all drawn from ``rng`` (a ``numpy.random.Generator`` or an int seed): each
+segment's duration (distance over a randomised mean speed, times ``1/speed``), approach heights,
+grasp offsets, a sideways/upward bow of every transfer path, and how much consecutive motions
+overlap (via-point blending, so there is no stop-and-go between steps); no pauses are inserted
+between steps, the arm is only still while the gripper closes or opens. Every segment follows a
+minimum-jerk profile (Flash and Hogan 1985) in position and orientation (slerp).
+
+``from_current_state=True`` (for interactive corrections, thesis Ch. 5.3.3): the task is carried on
+from where the robot and objects are: in pick-and-place, if the red block is in the gripper the
+demonstration continues with the place; if it already sits on the green block the arm just
+returns home; otherwise the whole task is demonstrated from the current arm pose. In the
+whiteboard survey, if the pen is in the gripper the demonstration continues with the drawing
+(or the over-head lift).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lfd_data.geometry import (matrix_to_quat, pose_compose, pose_inverse, quat_canonical, quat_conjugate,
+                               quat_exp, quat_log, quat_multiply, quat_normalize, quat_to_matrix)
+from lfd_data.model import DataError, arm_index
+
+from .kinematics import Pr2Kinematics
+from .scene import Scene, quat_yaw
+
+TASKS = {"pick_and_place": ("", "fast"), "whiteboard": ("", "over_head")}
+GRIPPER_OPEN = 0.09
+GRIPPER_CLOSED = 0.0
+GRIPPER_TIME = 0.45          # s to close/open (finger speed 0.12 m/s per pad in the simulator)
+TORSO_Z_OFFSET = 0.051 + 0.739675   # base_footprint -> base_link -> torso_lift_joint origin (z)
+TORSO_X_OFFSET = -0.05
+
+
+class TeacherError(DataError):
+    """The scripted teacher cannot demonstrate the task in this configuration."""
+
+
+@dataclass
+class ArmMotion:
+    arm: int
+    times: np.ndarray            # (N,) s from the start of the demonstration
+    q: np.ndarray                # (N, 7) joint angles
+    gripper: np.ndarray          # (N,) commanded opening, m
+    poses: np.ndarray | None = None      # (N, 7) planned tool poses in the torso frame
+    steps: list = field(default_factory=list)   # [(step name, t_start, t_end)] ground truth
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1] - self.times[0])
+
+
+@dataclass
+class TeacherState:
+    """What the teacher needs to know: all poses in the torso frame."""
+    object_poses: dict[str, np.ndarray]
+    arm_q: dict[int, np.ndarray]
+    gripper: dict[int, float]
+    held: dict[int, str | None]
+    object_sizes: dict[str, tuple] = field(default_factory=dict)
+
+
+def _torso_in_world(scene: Scene) -> np.ndarray:
+    lift = np.array([TORSO_X_OFFSET, 0, TORSO_Z_OFFSET + scene.robot.torso_lift, 0, 0, 0, 1.0])
+    return pose_compose(scene.robot.base, lift)
+
+
+def state_from(source) -> TeacherState:
+    """A TeacherState from a Pr2Sim, a Scene or a TeacherState."""
+    if isinstance(source, TeacherState):
+        return source
+    from .sim import HOME_LEFT, MIRROR, GRIPPER_MAX
+    if isinstance(source, Scene):
+        inv = pose_inverse(_torso_in_world(source))
+        return TeacherState(
+            object_poses={o.id: pose_compose(inv, o.pose) for o in source.objects},
+            arm_q={0: HOME_LEFT.copy(), 1: HOME_LEFT * MIRROR}, gripper={0: GRIPPER_MAX, 1: GRIPPER_MAX},
+            held={0: None, 1: None}, object_sizes={o.id: tuple(o.size) for o in source.objects})
+    if hasattr(source, "object_poses") and hasattr(source, "arm_positions"):
+        return TeacherState(
+            object_poses=source.object_poses(), arm_q={a: source.arm_positions(a) for a in (0, 1)},
+            gripper={a: source.gripper_opening(a) for a in (0, 1)},
+            held={a: source.held_object(a) for a in (0, 1)},
+            object_sizes={o.id: tuple(o.size) for o in source.scene.objects})
+    raise TypeError(f"scripted_demonstration needs a Pr2Sim, a Scene or a TeacherState, got {type(source)}")
+
+
+def down_quat(yaw: float) -> np.ndarray:
+    """Tool frame pointing down (x = -z of the torso), fingers closing along (-sin yaw, cos yaw, 0)."""
+    x = np.array([0.0, 0.0, -1.0])
+    y = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+    return matrix_to_quat(np.column_stack([x, y, np.cross(x, y)]))
+
+
+def _grasp_yaw(obj_yaw: float, symmetric_deg: float = 90.0) -> float:
+    """The object's yaw plus a multiple of its symmetry angle, closest to 0 (fingers along +-y)."""
+    step = np.deg2rad(symmetric_deg)
+    return float((obj_yaw + step / 2) % step - step / 2)
+
+
+def _min_jerk(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+
+
+@dataclass
+class _Move:
+    pose: np.ndarray
+    duration: float
+    step: str
+    blend: float = 0.0          # fraction of this move overlapped by the next move
+    bow: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+@dataclass
+class _Grip:
+    opening: float
+    duration: float
+    step: str
+
+
+class _Planner:
+    """Chains minimum-jerk moves (with via-point blending) and gripper actions in the torso frame."""
+
+    def __init__(self, start_pose: np.ndarray, start_gripper: float, rng: np.random.Generator, speed: float):
+        self.start_pose = np.asarray(start_pose, float)
+        self.start_gripper = float(start_gripper)
+        self.rng = rng
+        self.speed = float(speed)
+        self.items: list[Any] = []
+        self._last_pose = self.start_pose.copy()
+
+    def move(self, pose, step: str, mean_speed: float = 0.22, min_time: float = 0.9, blend=(0.0, 0.0),
+             bow: float = 0.0, bow_up: float = 0.0):
+        pose = np.asarray(pose, float)
+        dist = float(np.linalg.norm(pose[:3] - self._last_pose[:3]))
+        ang = float(2 * np.arccos(np.clip(abs(np.dot(quat_normalize(pose[3:]), quat_normalize(self._last_pose[3:]))), 0, 1)))
+        v = mean_speed * self.rng.uniform(0.8, 1.25)
+        dur = max(min_time, dist / v, ang / 1.2) * self.rng.uniform(0.9, 1.1) / self.speed
+        d = pose[:3] - self._last_pose[:3]
+        side = np.cross(d, [0, 0, 1.0])
+        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.zeros(3)
+        bow_vec = side * self.rng.uniform(-bow, bow) * dist + np.array([0, 0, bow_up * dist * self.rng.uniform(0.5, 1.0)])
+        self.items.append(_Move(pose, dur, step, float(self.rng.uniform(*blend)), bow_vec))
+        self._last_pose = pose
+
+    def grip(self, opening: float, step: str):
+        self.items.append(_Grip(opening, GRIPPER_TIME * self.rng.uniform(0.9, 1.2), step))
+
+    @property
+    def last_pose(self) -> np.ndarray:
+        return self._last_pose
+
+    def sample(self, rate: float):
+        """(times, poses (N, 7), gripper (N,), steps)."""
+        # schedule
+        sched = []          # (kind, t0, T, item)
+        t = 0.0
+        for i, it in enumerate(self.items):
+            sched.append((t, it))
+            nxt = self.items[i + 1] if i + 1 < len(self.items) else None
+            if isinstance(it, _Move) and isinstance(nxt, _Move):
+                t += it.duration * (1.0 - it.blend)
+            else:
+                t += it.duration
+        t_end = max(t0 + it.duration for t0, it in sched)
+        n = int(np.ceil(t_end * rate)) + 1
+        times = np.arange(n) / rate
+        times[-1] = max(times[-1], t_end)
+        pos = np.repeat(self.start_pose[None, :3], n, axis=0)
+        rots = []
+        grip = np.full(n, self.start_gripper)
+        prev_pose, prev_g = self.start_pose, self.start_gripper
+        for t0, it in sched:
+            s = _min_jerk((times - t0) / it.duration)
+            if isinstance(it, _Move):
+                pos += np.outer(s, it.pose[:3] - prev_pose[:3]) + np.outer(np.sin(np.pi * s), it.bow)
+                rel = quat_canonical(quat_multiply(quat_conjugate(prev_pose[3:]), it.pose[3:]))
+                rots.append((s, quat_log(rel)))
+                prev_pose = it.pose
+            else:
+                grip += s * (it.opening - prev_g)
+                prev_g = it.opening
+        q = np.repeat(self.start_pose[None, 3:], n, axis=0)
+        for s, r in rots:
+            q = quat_multiply(q, quat_exp(s[:, None] * r[None, :]))
+        poses = np.concatenate([pos, quat_normalize(q)], axis=1)
+        steps = []
+        for t0, it in sched:
+            if steps and steps[-1][0] == it.step:
+                steps[-1] = (it.step, steps[-1][1], max(steps[-1][2], t0 + it.duration))
+            else:
+                steps.append((it.step, t0, t0 + it.duration))
+        return times, poses, grip, steps
+
+
+def _rng(rng) -> np.random.Generator:
+    if isinstance(rng, np.random.Generator):
+        return rng
+    return np.random.default_rng(rng)
+
+
+def _pick_and_place(st: TeacherState, arm: int, pl: _Planner, rng, home_pose, from_current: bool):
+    for need in ("red_block", "green_block"):
+        if need not in st.object_poses:
+            raise TeacherError(f"pick_and_place needs an object {need!r}; the scene has {sorted(st.object_poses)}")
+    red, green = st.object_poses["red_block"], st.object_poses["green_block"]
+    red_h = st.object_sizes.get("red_block", (0.045, 0.045, 0.045))[2]
+    green_h = st.object_sizes.get("green_block", (0.09, 0.09, 0.06))[2]
+    held = st.held.get(arm)
+    on_green = (np.linalg.norm(red[:2] - green[:2]) < 0.03 and abs(red[2] - (green[2] + green_h / 2 + red_h / 2)) < 0.02)
+    transfer = dict(mean_speed=0.30, min_time=1.2, blend=(0.05, 0.2), bow=0.08, bow_up=0.10)
+    if from_current and on_green and held is None:
+        if st.gripper.get(arm, GRIPPER_OPEN) < GRIPPER_OPEN - 0.01:
+            pl.grip(GRIPPER_OPEN, "release")
+        pl.move(home_pose, "return_home", **transfer)
+        return
+    if not (from_current and held == "red_block"):
+        if from_current and st.gripper.get(arm, GRIPPER_OPEN) < GRIPPER_OPEN - 0.01:
+            pl.grip(GRIPPER_OPEN, "reach_red")
+        # 1. reach above the red block
+        yaw = _grasp_yaw(quat_yaw(red[3:]))
+        q_down = down_quat(yaw)
+        above = np.concatenate([red[:3] + [rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01),
+                                           rng.uniform(0.09, 0.14)], q_down])
+        pl.move(above, "reach_red", **transfer)
+        # 2. descend, grasp, lift (one skill in the thesis' segmentation)
+        grasp = np.concatenate([red[:3] + [rng.uniform(-0.003, 0.003), rng.uniform(-0.003, 0.003),
+                                           rng.uniform(0.0, 0.008)], q_down])
+        pl.move(grasp, "grasp_lift", mean_speed=0.12, min_time=0.8)
+        pl.grip(GRIPPER_CLOSED, "grasp_lift")
+        lift = grasp.copy()
+        lift[2] += rng.uniform(0.09, 0.14)
+        pl.move(lift, "grasp_lift", mean_speed=0.14, min_time=0.8, blend=(0.0, 0.15))
+        # 3. home
+        pl.move(home_pose, "return_home_1", **transfer)
+        tool_to_block = red[2] - grasp[2]               # block centre relative to the tool, z
+    else:
+        ee = pl.last_pose
+        tool_to_block = red[2] - ee[2]
+    # 4. place on the green block: the red block's centre half a block above green's top face
+    yaw = _grasp_yaw(quat_yaw(green[3:]))
+    q_down = down_quat(yaw)
+    place_z = green[2] + green_h / 2 + red_h / 2 + 0.004 - tool_to_block
+    xy = green[:2] + rng.uniform(-0.004, 0.004, 2)
+    above = np.concatenate([xy, [place_z + rng.uniform(0.08, 0.13)], q_down])
+    pl.move(above, "place", **transfer)
+    place = np.concatenate([xy, [place_z], q_down])
+    pl.move(place, "place", mean_speed=0.12, min_time=0.8)
+    pl.grip(GRIPPER_OPEN, "place")
+    up = place.copy()
+    up[2] += rng.uniform(0.08, 0.13)
+    pl.move(up, "place", mean_speed=0.14, min_time=0.8, blend=(0.0, 0.15))
+    # 5. home
+    pl.move(home_pose, "return_home_2", **transfer)
+
+
+def _whiteboard(st: TeacherState, arm: int, pl: _Planner, rng, variant: str, from_current: bool):
+    for need in ("marker", "checkbox_robot"):
+        if need not in st.object_poses:
+            raise TeacherError(f"whiteboard needs an object {need!r}; the scene has {sorted(st.object_poses)}")
+    pen = st.object_poses["marker"]
+    box = st.object_poses["checkbox_robot"]
+    pen_r, pen_h = st.object_sizes.get("marker", (0.011, 0.15))[:2]
+    transfer = dict(mean_speed=0.28, min_time=1.2, blend=(0.05, 0.2), bow=0.08, bow_up=0.10)
+    held = st.held.get(arm)
+    if not (from_current and held == "marker"):
+        if from_current and st.gripper.get(arm, GRIPPER_OPEN) < GRIPPER_OPEN - 0.01:
+            pl.grip(GRIPPER_OPEN, "reach_marker")
+        pen_top = pen[2] + pen_h / 2       # the pen stands upright in its holder
+        q_down = down_quat(rng.uniform(-0.2, 0.2))
+        above = np.concatenate([pen[:2] + rng.uniform(-0.005, 0.005, 2), [pen_top + rng.uniform(0.08, 0.12)], q_down])
+        pl.move(above, "reach_marker", **transfer)
+        grasp = np.concatenate([pen[:2] + rng.uniform(-0.002, 0.002, 2), [pen_top - rng.uniform(0.025, 0.035)], q_down])
+        pl.move(grasp, "grasp_lift", mean_speed=0.10, min_time=0.8)
+        pl.grip(GRIPPER_CLOSED, "grasp_lift")
+        lift = grasp.copy()
+        lift[2] += rng.uniform(0.15, 0.19)                  # the pen's foot clears the holder's rim
+        pl.move(lift, "grasp_lift", mean_speed=0.12, min_time=1.0)
+        tip_below_tool = (grasp[2] - (pen[2] - pen_h / 2))  # pen tip (bottom) below the tool frame
+        q_draw = q_down
+    else:
+        tool = pl.last_pose
+        tip_below_tool = tool[2] - (pen[2] - pen_h / 2)
+        q_draw = tool[3:]
+    if variant == "over_head":
+        # raise the pen above the head (head top ~0.5 m above the torso frame): the wrist turns the
+        # gripper to point up and slightly back, so the pen sticks up out of the hand
+        x = np.array([rng.uniform(0.1, 0.3), 0.0, 1.0])
+        x /= np.linalg.norm(x)
+        y = np.array([0.0, 1.0, 0.0])
+        q_up = matrix_to_quat(np.column_stack([x, y, np.cross(x, y)]))
+        over = np.array([0.33 + rng.uniform(-0.03, 0.03), 0.25 + rng.uniform(-0.03, 0.03),
+                         0.48 + rng.uniform(-0.02, 0.03)])
+        pl.move(np.concatenate([over, q_up]), "over_head", mean_speed=0.25, min_time=2.0,
+                blend=(0.0, 0.1), bow=0.05)
+        return
+    # draw an X in the robot checkbox: two diagonal strokes, pen tip just touching the board
+    board_z = box[2] + st.object_sizes.get("checkbox_robot", (0.03, 0.03, 0.002))[2] / 2
+    touch_z = board_z + 0.002 + tip_below_tool
+    hover_z = touch_z + rng.uniform(0.02, 0.035)
+    byaw = quat_yaw(box[3:])
+    R = np.array([[np.cos(byaw), -np.sin(byaw)], [np.sin(byaw), np.cos(byaw)]])
+    half = 0.012 * rng.uniform(0.85, 1.1)
+    c = box[:2] + rng.uniform(-0.002, 0.002, 2)
+    strokes = [((half, half), (-half, -half)), ((half, -half), (-half, half))]
+    first = True
+    for a, b in strokes:
+        pa, pb_ = c + R @ np.array(a), c + R @ np.array(b)
+        if first:
+            pl.move(np.concatenate([pa, [hover_z], q_draw]), "draw_x", **transfer)
+            first = False
+        else:
+            pl.move(np.concatenate([pa, [hover_z], q_draw]), "draw_x", mean_speed=0.10, min_time=0.5,
+                    blend=(0.1, 0.3))
+        pl.move(np.concatenate([pa, [touch_z], q_draw]), "draw_x", mean_speed=0.08, min_time=0.4,
+                blend=(0.1, 0.3))
+        pl.move(np.concatenate([pb_, [touch_z], q_draw]), "draw_x", mean_speed=0.08, min_time=0.5,
+                blend=(0.1, 0.3))
+        pl.move(np.concatenate([pb_, [hover_z], q_draw]), "draw_x", mean_speed=0.08, min_time=0.4,
+                blend=(0.1, 0.3))
+
+
+def scripted_demonstration(task: str, scene_state_or_sim, rng, variant: str = "", speed: float = 1.0,
+                           kinematics: Pr2Kinematics | None = None, from_current_state: bool = False,
+                           arm="left", rate: float = 50.0) -> list[ArmMotion]:
+    """A joint-space teacher demonstration of ``task`` (see module doc). Raises TeacherError if the
+    configuration cannot be demonstrated (unknown task/variant, missing objects, unreachable poses)."""
+    if task not in TASKS:
+        raise TeacherError(f"unknown task {task!r}; tasks: {', '.join(TASKS)}")
+    if variant not in TASKS[task]:
+        raise TeacherError(f"task {task!r} has no variant {variant!r}; variants: {TASKS[task]}")
+    if not (np.isfinite(speed) and speed > 0):
+        raise TeacherError(f"speed must be positive, got {speed}")
+    rng = _rng(rng)
+    if variant == "fast":
+        speed *= 1.7
+    a = arm_index(arm)
+    kin = kinematics if kinematics is not None else Pr2Kinematics()
+    st = state_from(scene_state_or_sim)
+    from .sim import HOME_LEFT, MIRROR
+    home_q = HOME_LEFT if a == 0 else HOME_LEFT * MIRROR
+    home_pose = kin.fk(a, home_q)
+    q0 = np.asarray(st.arm_q[a], float)
+    start_pose = kin.fk(a, q0)
+    pl = _Planner(start_pose, st.gripper.get(a, GRIPPER_OPEN), rng, speed)
+    if task == "pick_and_place":
+        _pick_and_place(st, a, pl, rng, home_pose, from_current_state)
+    else:
+        _whiteboard(st, a, pl, rng, variant, from_current_state)
+    if not pl.items:
+        raise TeacherError(f"nothing left to demonstrate for {task!r} from the current state")
+    times, poses, grip, steps = pl.sample(rate)
+    traj = kin.ik_trajectory(a, poses, q0)
+    if not traj.all_ok:
+        i = int(np.argmax(~traj.ok))
+        raise TeacherError(f"{task}: the teacher's path is out of reach at t={times[i]:.2f} s "
+                           f"(tool at {np.round(poses[i, :3], 3).tolist()} in the torso frame, "
+                           f"error {traj.pos_err[i] * 1000:.1f} mm / {traj.rot_err[i]:.1f} deg); "
+                           f"move the objects closer to the left arm")
+    qs = traj.q.copy()
+    qs[0] = q0
+    return [ArmMotion(arm=a, times=times, q=qs, gripper=grip, poses=poses, steps=steps)]

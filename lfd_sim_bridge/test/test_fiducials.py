@@ -1,0 +1,102 @@
+"""ArUco fiducials: rendered head-camera images -> object poses in the torso frame."""
+import numpy as np
+import pytest
+
+from lfd_data.geometry import quat_angle
+from lfd_sim_bridge.fiducials import FiducialDetector, marker_image
+from lfd_sim_bridge.kinematics import Pr2Kinematics
+from lfd_sim_bridge.scene import load_scene
+from lfd_sim_bridge.sim import Pr2Sim
+from lfd_sim_bridge.teacher import down_quat
+
+
+def test_marker_images_decode_to_their_ids():
+    det = FiducialDetector(np.array([[500.0, 0, 200], [0, 500, 200], [0, 0, 1]]), {i: 0.05 for i in range(50)})
+    for mid in (0, 1, 2, 10, 13, 49):
+        img = np.full((400, 400), 255, np.uint8)
+        img[72:328, 72:328] = marker_image(mid)
+        corners, ids = det.detect_markers(np.repeat(img[:, :, None], 3, axis=2))
+        assert ids == [mid]
+
+
+@pytest.fixture(scope="module")
+def pp_sim():
+    s = Pr2Sim(load_scene("pick_and_place"))
+    yield s
+    s.close()
+
+
+def _errors(sim, dets):
+    gt = sim.object_poses()
+    return {d.object_id: (np.linalg.norm(d.pose[:3] - gt[d.object_id][:3]),
+                          np.degrees(quat_angle(d.pose[3:], gt[d.object_id][3:]))) for d in dets}
+
+
+def test_pose_error_within_1cm_3deg_at_table_distance(pp_sim):
+    base = load_scene("pick_and_place")
+    rng = np.random.default_rng(11)
+    n = 0
+    for _ in range(6):
+        cfg = {"red_block": {"position": [rng.uniform(0.5, 0.8), rng.uniform(0.15, 0.45)], "yaw_deg": rng.uniform(-45, 45)},
+               "green_block": {"position": [rng.uniform(0.55, 0.8), rng.uniform(-0.1, 0.08)], "yaw_deg": rng.uniform(-45, 45)}}
+        pp_sim.reset(base.with_object_poses(cfg))
+        rgb, K, cam = pp_sim.render_head_camera()
+        assert rgb.dtype == np.uint8 and rgb.shape == (base.camera.height, base.camera.width, 3)
+        dets = FiducialDetector.for_scene(pp_sim.scene, K).detect(rgb, cam)
+        errs = _errors(pp_sim, dets)
+        assert set(errs) == {"red_block", "green_block"}
+        for oid, (pe, re) in errs.items():
+            assert pe < 0.01 and re < 3.0, (oid, pe, re)
+            n += 1
+    assert n == 12
+
+
+def test_whiteboard_objects_are_detected_accurately():
+    sim = Pr2Sim(load_scene("whiteboard"))
+    try:
+        rgb, K, cam = sim.render_head_camera()
+        errs = _errors(sim, FiducialDetector.for_scene(sim.scene, K).detect(rgb, cam))
+        assert set(errs) == {"marker_holder", "checkbox_robot", "checkbox_male", "checkbox_female"}
+        for oid, (pe, re) in errs.items():
+            assert pe < 0.01 and re < 3.0, (oid, pe, re)
+    finally:
+        sim.close()
+
+
+def test_out_of_view_and_occluded_markers_are_not_detected(pp_sim):
+    base = load_scene("pick_and_place")
+    # red block beyond the camera's right edge, on the table
+    pp_sim.reset(base.with_object_poses({"red_block": {"position": [0.5, -0.5]}}))
+    rgb, K, cam = pp_sim.render_head_camera()
+    ids = [d.object_id for d in FiducialDetector.for_scene(pp_sim.scene, K).detect(rgb, cam)]
+    assert ids == ["green_block"]
+    # the open gripper hovering over the red block hides its marker from the head camera
+    pp_sim.reset()
+    red = pp_sim.object_poses()["red_block"]
+    kin = Pr2Kinematics()
+    q = kin.ik(0, np.concatenate([red[:3] + [0, 0, 0.06], down_quat(0.0)]), pp_sim.arm_positions(0), restarts=8).q
+    pp_sim.set_arm_targets(0, q)
+    pp_sim.step(480)
+    rgb, K, cam = pp_sim.render_head_camera()
+    ids = [d.object_id for d in FiducialDetector.for_scene(pp_sim.scene, K).detect(rgb, cam)]
+    assert "red_block" not in ids and "green_block" in ids
+
+
+def test_detection_noise_is_realistic_not_zero(pp_sim):
+    """Detection error comes from the image: it varies with the configuration, and it is never 0."""
+    base = load_scene("pick_and_place")
+    errs = []
+    for x in (0.55, 0.65, 0.75):
+        pp_sim.reset(base.with_object_poses({"red_block": {"position": [x, 0.3], "yaw_deg": 17}}))
+        rgb, K, cam = pp_sim.render_head_camera()
+        errs.append(_errors(pp_sim, FiducialDetector.for_scene(pp_sim.scene, K).detect(rgb, cam))["red_block"][0])
+    assert min(errs) > 1e-5 and len(set(np.round(errs, 6))) == 3
+
+
+def test_bad_images():
+    det = FiducialDetector(np.eye(3), {1: 0.03})
+    assert det.detect(np.zeros((48, 64, 3), np.uint8), np.array([0, 0, 0, 0, 0, 0, 1.0])) == []
+    with pytest.raises(ValueError):
+        det.detect(np.zeros((48, 64, 3), np.float32), np.array([0, 0, 0, 0, 0, 0, 1.0]))
+    with pytest.raises(ValueError):
+        FiducialDetector(np.eye(2), {1: 0.03})
