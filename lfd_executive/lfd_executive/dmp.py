@@ -337,11 +337,13 @@ class CartesianDmp:
             raise DataError(f"dt must be in (0, 1] s, got {dt}")
         if t0 < 0:
             raise DataError(f"t0 must be >= 0, got {t0}")
-        n_sub = max(1, int(math.ceil(dt / INTEGRATION_STEP - 1e-9)))
+        # 1 ms steps, finer for very fast movements (h <= 0.05 tau / sqrt(K) keeps Euler accurate and stable).
+        h_max = min(INTEGRATION_STEP, 0.05 * tau / math.sqrt(self.k_gain))
+        n_sub = max(1, int(math.ceil(dt / h_max - 1e-9)))
         h = dt / n_sub
         n_out = int(math.ceil(max_time / dt - 1e-9))
-        if n_out > 100_000:
-            raise DataError(f"plan of {max_time} s at dt={dt} s is too long ({n_out} points)")
+        if n_out > 100_000 or n_out * n_sub > 20_000_000:
+            raise DataError(f"plan of {max_time} s at dt={dt} s with tau={tau} s is too long ({n_out} points)")
 
         # The quaternion goal's sign: the one nearest the start (shortest rotation).
         gq = g[3:] if np.dot(g[3:], x0[3:]) >= 0 else -g[3:]
@@ -352,6 +354,8 @@ class CartesianDmp:
             self.k_gain, self.d_gain, tau, h, n_sub, n_out, check_from,
             float(goal_threshold), float(goal_angle_threshold), float(goal_gripper_threshold))
         out = out[: n + 1]
+        if not np.all(np.isfinite(out)):
+            raise DataError("the DMP plan diverged (NaN or inf); check the DMP parameters and tau")
         poses = out[:, 0:7]
         vel = np.hstack([out[:, 7:10], out[:, 10:13]]) / tau
         res = DmpPlanResult(

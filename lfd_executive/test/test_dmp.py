@@ -166,6 +166,14 @@ def test_at_goal_is_honest():
     assert not res.at_goal
 
 
+def test_fast_movement_stays_stable():
+    t, poses, grip = exemplar(30)
+    dmp = CartesianDmp.fit(t, poses, grip)
+    res = dmp.plan(poses[0], grip[0], poses[-1], grip[-1], tau=0.05, dt=0.01)
+    assert res.at_goal and np.all(np.isfinite(res.poses))
+    _check_quaternions(res.poses)
+
+
 def test_partial_plan_from_t0():
     t, poses, grip = exemplar(30)
     dmp = CartesianDmp.fit(t, poses, grip)

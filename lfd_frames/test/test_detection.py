@@ -131,6 +131,22 @@ def test_segments_decided_per_arm():
     assert [x.arm for x in dec] == [ARM_LEFT, ARM_LEFT, ARM_RIGHT, ARM_RIGHT]
 
 
+def test_object_missing_from_some_demonstrations():
+    demos, segs = [], []
+    for i in range(4):
+        ee = np.array([0.4 + 0.3 * i, 0.2 * i, 0.0])
+        objs = {"P": _obj(ee - [0, 0, 0.1])}
+        if i < 2:
+            objs["Q"] = _obj(ee - [0.1, 0.1, 0.1])  # only two demonstrations saw Q
+        d, s = static_demo(f"miss_{i}", ee, objs)
+        demos.append(d)
+        segs.append([s])
+    _, dec = detect_frames(demos, segmentation_of(demos, segs))
+    assert dec[0].candidate_frames == ["P", "Q", "torso"]
+    assert [x.coordinate_frame for x in dec] == ["P"] * 4
+    assert [x.cluster_sizes for x in dec] == [[4, 2, 0], [4, 2, 0], [4, 0, 0], [4, 0, 0]]
+
+
 def test_complete_linkage_does_not_chain():
     pts = np.array([[0.04 * i, 0, 0] for i in range(6)])
     labels = complete_linkage_clusters(pts, 0.05)
