@@ -334,17 +334,26 @@ class SimBridgeNode(Node):
                 t0 = self.sim.time
                 motions = scripted_demonstration(request.task_name, self.sim, rng, variant=request.variant,
                                                  speed=speed, from_current_state=bool(request.from_current_state))
+            # Motion times are from the start of the demonstration: each starts on schedule (and
+            # once its arm finished the previous motion), relative times handed to the sim.
+            demo_t0 = t0 - (float(motions[0].times[0]) if motions else 0.0)
             for k, m in enumerate(motions):
-                self.arm_pub.publish(UInt8(data=int(m.arm)))
+                arm = int(m.arm)
+                ready = lambda a=arm, ts=demo_t0 + float(m.times[0]): (  # noqa: E731
+                    self.sim.time >= ts - 1e-9 and not self.sim.trajectory_active(a))
+                if not self._sim_time_wait(ready, stop):
+                    break
+                self.arm_pub.publish(UInt8(data=arm))
                 with self._lock:
-                    self.sim.set_trajectory(m.arm, m.times, m.q, m.gripper)
+                    self.sim.set_trajectory(arm, m.times - m.times[0], m.q, m.gripper)
                 self._sequence += 1
-                self._status(int(m.arm), ExecutionStatus.EXECUTING, f"teacher motion {k + 1}/{len(motions)}")
-                if not self._sim_time_wait(lambda a=m.arm: not self.sim.trajectory_active(a), stop):
-                    self._status(int(m.arm), ExecutionStatus.STOPPED, "teacher stopped")
-                    response.message = f"teacher stopped during motion {k + 1} of {len(motions)}"
-                    return response
-                self._status(int(m.arm), ExecutionStatus.SUCCEEDED, f"teacher motion {k + 1}/{len(motions)}")
+                self._status(arm, ExecutionStatus.EXECUTING, f"teacher motion {k + 1}/{len(motions)}")
+            done = self._sim_time_wait(lambda: not any(self.sim.trajectory_active(a) for a in (0, 1)), stop)
+            if not done or stop.is_set():
+                self._status(int(motions[-1].arm) if motions else 0, ExecutionStatus.STOPPED, "teacher stopped")
+                response.message = "teacher stopped by /lfd/stop"
+                return response
+            self._status(int(motions[-1].arm) if motions else 0, ExecutionStatus.SUCCEEDED, "teacher done")
             with self._lock:
                 t1 = self.sim.time
             response.success = True

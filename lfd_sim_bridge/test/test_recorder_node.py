@@ -4,6 +4,7 @@ from the bag's raw topics, and a SIGKILL of the recorder leaves a bag that `lfd 
 from __future__ import annotations
 
 import os
+import pathlib
 import signal
 import threading
 import time
@@ -173,3 +174,64 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(ros_node, start_node, tmp
     assert bag_cli.repair(tmp_path / "killed") == 0
     d = bags.read_demonstration(r.bag_path)
     assert d.demo_id == "killed" and d.object_ids == ["red_block", "green_block"] and d.num_steps > 5
+
+
+def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node, tmp_path):
+    """The graph as separate processes: reset -> start recording -> run teacher -> stop; the bag
+    round-trips, is readable by rosbags and by mcap, and its demonstration is physically right."""
+    from lfd_msgs.srv import ResetScene, RunTeacher, StartRecording, StopRecording
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.rosbag2 import Reader
+
+    from lfd_sim_bridge.recording import derive_demonstration
+
+    bridge = start_node("lfd_sim_bridge", "sim_bridge_node",
+                        parameters={"scene": "pick_and_place", "real_time_factor": 3.0, "fiducial_noise": False, "seed": 3})
+    rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(tmp_path)})
+    bridge.wait_for(ros_node, services=["/lfd/run_teacher", "/lfd/reset_scene"])
+    rec.wait_for(ros_node, services=["/lfd/start_recording", "/lfd/stop_recording"])
+    reset = ros_node.create_client(ResetScene, "/lfd/reset_scene")
+    teach = ros_node.create_client(RunTeacher, "/lfd/run_teacher")
+    start = ros_node.create_client(StartRecording, "/lfd/start_recording")
+    stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
+    assert call_service(ros_node, reset, ResetScene.Request(), 20).success
+    req = StartRecording.Request(task_name="pick_and_place", demo_id="sim_demo_01",
+                                 required_objects=["red_block", "green_block"], active_arm=0)
+    deadline = time.monotonic() + 20
+    while not (r := call_service(ros_node, start, req, 10)).success and time.monotonic() < deadline:
+        time.sleep(0.3)
+    assert r.success, r.message
+    import rclpy
+
+    fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", variant="fast", seed=5))
+    _wait(ros_node, 0.5)
+    busy = call_service(ros_node, teach, RunTeacher.Request(task_name="pick_and_place"), 20)
+    assert not busy.success and "busy with teacher" in busy.message              # one teacher at a time
+    rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=120)
+    t = fut.result()
+    assert t is not None and t.success, t and t.message
+    bad = call_service(ros_node, teach, RunTeacher.Request(task_name="unknown_task"), 20)
+    assert not bad.success and "unknown task" in bad.message
+    s = call_service(ros_node, stop, StopRecording.Request(), 60)
+    assert s.success, s.message
+
+    d = bags.read_demonstration(s.bag_path)
+    assert d.equals(derive_demonstration(s.bag_path))          # bag round trip, exact
+    assert d.demo_id == "sim_demo_01" and d.object_ids == ["red_block", "green_block"] and d.marker_ids == [1, 2]
+    assert 8.0 < d.duration < 14.0 and np.all(d.active_arm == 0) and not d.arm_switches
+    red0, green0 = d.object_poses[0, 0], d.object_poses[0, 1]
+    red1 = d.object_poses[-1, 0]
+    assert np.hypot(*(red1[:2] - green0[:2])) < 0.03 and red1[2] > green0[2] + 0.03   # stacked on the green block
+    grasp = int(np.argmax(d.left_gripper < 0.06))                                     # first closing step
+    assert grasp > 0 and np.linalg.norm(d.left_pose[grasp, :3] - red0[:3]) < 0.04     # FK puts the hand at the block
+    np.testing.assert_allclose(np.linalg.norm(d.left_pose[:, 3:], axis=1), 1.0, atol=1e-9)
+    with Reader(s.bag_path) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts[bags.DEMONSTRATION_TOPIC] == 1 and counts["/joint_states"] >= 45 * d.duration
+    assert counts["/fiducials"] >= 4.5 * d.duration
+    with open(pathlib.Path(s.bag_path) / "sim_demo_01.mcap", "rb") as f:
+        decoded = [m for m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+            topics=[bags.DEMONSTRATION_TOPIC])]
+    assert len(decoded) == 1 and decoded[0].decoded_message.demo_id == "sim_demo_01"
+    assert len(decoded[0].decoded_message.steps) == d.num_steps

@@ -1,0 +1,221 @@
+"""``lfd record``: record teacher demonstrations with the simulated PR2 into bags.
+
+Brings the graph up as separate processes, exactly as ``ros2 run`` would: ``sim_bridge_node``
+(scene of the task, ``--seed``, ``--real-time-factor``, fiducials from ArUco detection unless
+``--ground-truth-fiducials``) and ``demo_recorder_node`` (bags under ``--out``), then drives them
+over DDS, for each configuration (and ``--repeat`` times):
+
+    /lfd/reset_scene (the configuration's object poses) -> wait until every task object is seen
+    -> /lfd/start_recording -> /lfd/run_teacher (task, variant, speed, seed) -> /lfd/stop_recording
+
+One bag per demonstration, ``<out>/<prefix>_<NN>``; an existing bag is never overwritten (the
+command stops with an error). ``--configurations`` is a configurations YAML file (see
+:func:`lfd_sim_bridge.scene.load_configurations`) or a number N: the scene's default poses
+jittered by up to +-4 cm / +-15 degrees per object (seeded by ``--seed``). The teacher's seed for
+demonstration k (counting from 0) is ``seed + k``.
+
+This is the command that regenerates the shipped bags (``bags/regenerate.sh``).
+By default the graph runs in a private ROS domain (random id, localhost only) so that it never
+talks to another running robot graph; ``--domain-id`` picks one.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import random
+import sys
+import time
+
+TASKS = ("pick_and_place", "whiteboard")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", required=True, choices=TASKS)
+    parser.add_argument("--configurations", required=True,
+                        help="a configurations YAML file, or a number N of jittered default configurations")
+    parser.add_argument("--out", required=True, type=pathlib.Path, help="folder for the bags")
+    parser.add_argument("--variant", default="", help="teacher variant (pick_and_place: fast; whiteboard: over_head)")
+    parser.add_argument("--speed", type=float, default=1.0, help="teacher speed factor")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sim, the jitter and the teacher (seed + k)")
+    parser.add_argument("--repeat", type=int, default=1, help="demonstrations per configuration")
+    parser.add_argument("--select", default="", help="comma-separated 1-based configuration numbers to record (default all)")
+    parser.add_argument("--prefix", default="", help="bag/demo id prefix (default: pp for pick_and_place, wb for whiteboard)")
+    parser.add_argument("--index-start", type=int, default=1, help="number of the first bag (<prefix>_<NN>)")
+    parser.add_argument("--scene", default="", help="scene name or YAML (default: the task's built-in scene)")
+    parser.add_argument("--real-time-factor", type=float, default=0.0, help="sim pacing (0 = as fast as possible)")
+    parser.add_argument("--ground-truth-fiducials", action="store_true",
+                        help="object poses from the simulator's ground truth instead of ArUco detection")
+    parser.add_argument("--raw-joint-state-hz", type=float, default=25.0,
+                        help="rate of the raw /joint_states kept in the bag (the demonstration uses all)")
+    parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of the graph (default: a private one)")
+    parser.add_argument("--timeout", type=float, default=600.0, help="seconds allowed per teacher run")
+
+
+def jittered_configurations(scene, n: int, seed: int) -> list[dict]:
+    """N configurations: each free object's default pose moved by up to +-4 cm and turned by up
+    to +-15 degrees (objects attached to another move with it)."""
+    import numpy as np
+
+    from lfd_sim_bridge.scene import quat_yaw
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        c = {}
+        for o in scene.objects:
+            if o.attached_to:
+                continue
+            oid = o.id
+            dx, dy = rng.uniform(-0.04, 0.04, 2)
+            c[oid] = {"position": [float(o.pose[0] + dx), float(o.pose[1] + dy)],
+                      "yaw_deg": float(np.degrees(quat_yaw(o.pose[3:])) + rng.uniform(-15, 15))}
+        out.append(c)
+    return out
+
+
+def _executable(name: str) -> str:
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        p = pathlib.Path(prefix) / "lib" / "lfd_sim_bridge" / name
+        if p.is_file():
+            return str(p)
+    raise FileNotFoundError(f"{name} not found under AMENT_PREFIX_PATH (is the workspace built and sourced?)")
+
+
+def _call(node, client, request, timeout: float):
+    import rclpy
+
+    if not client.wait_for_service(timeout_sec=30.0):
+        raise RuntimeError(f"service {client.srv_name} is not available")
+    fut = client.call_async(request)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
+    if not fut.done():
+        raise RuntimeError(f"service {client.srv_name} did not answer within {timeout:.0f} s")
+    return fut.result()
+
+
+def run(args: argparse.Namespace) -> int:
+    import subprocess
+
+    from lfd_data import DataError
+    from lfd_sim_bridge.scene import load_configurations, load_scene
+
+    scene_name = args.scene or args.task
+    try:
+        scene = load_scene(scene_name)
+        if pathlib.Path(args.configurations).suffix in (".yaml", ".yml") or not args.configurations.isdigit():
+            cfg_scene, configs = load_configurations(args.configurations)
+            if not args.scene:
+                scene_name, scene = cfg_scene, load_scene(cfg_scene)
+        else:
+            configs = jittered_configurations(scene, int(args.configurations), args.seed)
+        numbers = [int(x) for x in args.select.split(",") if x.strip()] or list(range(1, len(configs) + 1))
+        if any(not 1 <= k <= len(configs) for k in numbers):
+            raise DataError(f"--select {args.select}: there are {len(configs)} configurations")
+        # the task objects: those with a fiducial marker (what the recorder must have seen)
+        required = [scene.marker_objects[m].id for m in sorted(scene.marker_objects)]
+    except (DataError, ValueError) as exc:
+        print(f"lfd record: {exc}", file=sys.stderr)
+        return 2
+    prefix = args.prefix or {"pick_and_place": "pp", "whiteboard": "wb"}[args.task]
+    plan = []
+    index = args.index_start
+    for k in numbers:
+        for _ in range(max(1, args.repeat)):
+            plan.append((f"{prefix}_{index:02d}", k, configs[k - 1]))
+            index += 1
+    args.out.mkdir(parents=True, exist_ok=True)
+    clash = [d for d, _, _ in plan if (args.out / d).exists()]
+    if clash:
+        print(f"lfd record: bags {clash} exist already in {args.out}; lfd never overwrites recorded data", file=sys.stderr)
+        return 2
+
+    domain = args.domain_id if args.domain_id is not None else random.SystemRandom().randrange(1, 102)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    if args.domain_id is None:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE") if k in env})
+    import tempfile
+
+    logs = pathlib.Path(tempfile.mkdtemp(prefix="lfd-record-"))
+    procs = []
+
+    def start(exe, params):
+        cmd = [_executable(exe), "--ros-args"]
+        for key, v in params.items():
+            v = ("true" if v else "false") if isinstance(v, bool) else ("[" + ",".join(v) + "]" if isinstance(v, list) else v)
+            cmd += ["-p", f"{key}:={v}"]
+        log = open(logs / f"{exe}.log", "w")
+        procs.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True), log))
+
+    import signal
+
+    import rclpy
+
+    from lfd_msgs.msg import SceneObject
+    from lfd_msgs.srv import ResetScene, RunTeacher, StartRecording, StopRecording
+    from lfd_data.conversions import pose_to_msg
+
+    print(f"lfd record: {len(plan)} demonstrations of {args.task!r} into {args.out} (ROS_DOMAIN_ID {domain}, seed {args.seed})")
+    start("sim_bridge_node", {"scene": scene_name, "seed": str(args.seed), "real_time_factor": repr(float(args.real_time_factor)),
+                              "fiducial_noise": not args.ground_truth_fiducials})
+    start("demo_recorder_node", {"bag_dir": str(args.out.resolve()), "required_objects": required,
+                                 "raw_joint_state_hz": repr(float(args.raw_joint_state_hz))})
+    rclpy.init(domain_id=domain)
+    node = rclpy.create_node("lfd_record")
+    code = 0
+    try:
+        reset = node.create_client(ResetScene, "/lfd/reset_scene")
+        teach = node.create_client(RunTeacher, "/lfd/run_teacher")
+        start_rec = node.create_client(StartRecording, "/lfd/start_recording")
+        stop_rec = node.create_client(StopRecording, "/lfd/stop_recording")
+        for i, (demo_id, k, config) in enumerate(plan):
+            t_wall = time.monotonic()
+            configured = scene.with_object_poses(config)
+            objs = [SceneObject(object_id=oid, pose=pose_to_msg(configured.object(oid).pose)) for oid in config]
+            r = _call(node, reset, ResetScene.Request(scene="", objects=objs), 60)
+            if not r.success:
+                raise RuntimeError(f"{demo_id}: reset failed: {r.message}")
+            req = StartRecording.Request(task_name=args.task, demo_id=demo_id, bag_path=str((args.out / demo_id).resolve()),
+                                         required_objects=required, active_arm=0)
+            deadline = time.monotonic() + 120
+            time.sleep(1.0)  # objects settle; fiducials of the new configuration arrive
+            while True:
+                r = _call(node, start_rec, req, 30)
+                if r.success or "have not been seen" not in r.message and "no /joint_states" not in r.message:
+                    break
+                if time.monotonic() > deadline:
+                    break
+                time.sleep(0.5)
+            if not r.success:
+                raise RuntimeError(f"{demo_id}: {r.message}")
+            seed = args.seed + args.index_start - 1 + i
+            t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed, seed=seed),
+                      args.timeout)
+            s = _call(node, stop_rec, StopRecording.Request(), 120)
+            if not t.success:
+                raise RuntimeError(f"{demo_id}: teacher failed: {t.message} (the partial bag is kept: {s.bag_path})")
+            if not s.success:
+                raise RuntimeError(f"{demo_id}: {s.message}")
+            size = sum(f.stat().st_size for f in pathlib.Path(s.bag_path).iterdir()) / 1024
+            print(f"  {demo_id}: configuration {k}, variant {args.variant or '-'}, seed {seed}: {s.num_steps} steps, "
+                  f"{size:.0f} KiB, {time.monotonic() - t_wall:.0f} s  ({t.message})", flush=True)
+    except (RuntimeError, DataError) as exc:
+        print(f"lfd record: {exc}  (node logs in {logs})", file=sys.stderr)
+        code = 1
+    except KeyboardInterrupt:
+        code = 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        for p, log in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+        for p, log in procs:
+            try:
+                p.wait(15)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+            log.close()
+    return code
