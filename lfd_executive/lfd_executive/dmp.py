@@ -262,16 +262,17 @@ class CartesianDmp:
         y_all[n_demo] = raw[-1]
 
         # Velocities / accelerations by central finite differences on the dense grid.
-        vel = np.gradient(y_all, h, axis=0, edge_order=2)
-        acc = np.gradient(vel, h, axis=0, edge_order=2)
+        vel = np.gradient(y_all, t_all, axis=0, edge_order=2)
+        acc = np.gradient(vel, t_all, axis=0, edge_order=2)
         q_all = quat_multiply(quat_exp(-0.5 * y_all[:, 3:6]), goal_q)   # q = exp(-e/2) * g
         q_all = quat_make_continuous(q_all)
         omega = np.zeros((len(q_all), 3))
-        omega[1:-1] = 2.0 * quat_log(quat_make_continuous(quat_multiply(q_all[2:], quat_conjugate(q_all[:-2])))) / (2 * h)
-        omega[0] = 2.0 * quat_log(quat_multiply(q_all[1], quat_conjugate(q_all[0]))) / h
-        omega[-1] = 2.0 * quat_log(quat_multiply(q_all[-1], quat_conjugate(q_all[-2]))) / h
+        rel = quat_make_continuous(quat_multiply(q_all[2:], quat_conjugate(q_all[:-2])))
+        omega[1:-1] = 2.0 * quat_log(rel) / (t_all[2:] - t_all[:-2])[:, None]
+        omega[0] = 2.0 * quat_log(quat_multiply(q_all[1], quat_conjugate(q_all[0]))) / (t_all[1] - t_all[0])
+        omega[-1] = 2.0 * quat_log(quat_multiply(q_all[-1], quat_conjugate(q_all[-2]))) / (t_all[-1] - t_all[-2])
         vel[:, 3:6] = omega
-        acc[:, 3:6] = np.gradient(omega, h, axis=0, edge_order=2)
+        acc[:, 3:6] = np.gradient(omega, t_all, axis=0, edge_order=2)
         vel[n_demo + 1:] = 0.0
         acc[n_demo + 2:] = 0.0
 
