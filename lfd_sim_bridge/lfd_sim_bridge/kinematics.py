@@ -244,8 +244,12 @@ class Pr2Kinematics:
         return IkResult(self._wrap_near(m, q, q_seed), bool(ok), pe, float(np.rad2deg(re_)), its)
 
     def ik_trajectory(self, arm, poses, q_seed, pos_tol: float = 0.005, rot_tol_deg: float = 2.0,
-                      max_iters: int = 100) -> IkTrajectory:
-        """IK for a pose sequence (N, 7), each solve seeded with the previous solution."""
+                      max_iters: int = 100, refine_tol: float = 1e-4) -> IkTrajectory:
+        """IK for a pose sequence (N, 7), each solve seeded with the previous solution.
+
+        Every pose is solved down to ``refine_tol`` (m, and the matching 0.057 deg per mm) where
+        possible, so slow motions are not turned into a staircase by a seed that is already within
+        ``pos_tol``; ``ok`` says whether each pose is within ``pos_tol`` / ``rot_tol_deg``."""
         m = self._arms[arm_index(arm)]
         poses = np.asarray(poses, dtype=float)
         if poses.ndim != 2 or poses.shape[1] != 7 or len(poses) == 0:
@@ -254,11 +258,14 @@ class Pr2Kinematics:
         if q.shape != (7,) or not np.all(np.isfinite(q)):
             raise ValueError(f"IK seed must be 7 finite joint angles, got {q!r}")
         rot_tol = np.deg2rad(rot_tol_deg)
+        tight_p = min(pos_tol, refine_tol)
+        tight_r = min(rot_tol, refine_tol * 1e3 * np.deg2rad(0.057))
         n = len(poses)
         out = IkTrajectory(np.empty((n, 7)), np.zeros(n, bool), np.empty(n), np.empty(n))
         for i, p in enumerate(poses):
-            qi, ok, pe, re_, _ = self._solve(m, self._target(m, p), q, pos_tol, rot_tol, max_iters)
+            qi, _, pe, re_, _ = self._solve(m, self._target(m, p), q, tight_p, tight_r, max_iters)
             qi = self._wrap_near(m, qi, q)
+            ok = pe <= pos_tol and re_ <= rot_tol
             out.q[i], out.ok[i], out.pos_err[i], out.rot_err[i] = qi, ok, pe, np.rad2deg(re_)
             q = qi
         return out

@@ -145,6 +145,7 @@ class _Grip:
     opening: float
     duration: float
     step: str
+    lead: float = 0.0           # s the gripper starts moving before the arm arrives
 
 
 class _Planner:
@@ -172,8 +173,12 @@ class _Planner:
         self.items.append(_Move(pose, dur, step, float(self.rng.uniform(*blend)), bow_vec))
         self._last_pose = pose
 
-    def grip(self, opening: float, step: str):
-        self.items.append(_Grip(opening, GRIPPER_TIME * self.rng.uniform(0.9, 1.2), step))
+    def grip(self, opening: float, step: str, lead: float = 0.0):
+        """Close/open the gripper; with ``lead`` > 0 it starts that many seconds (at most a third of
+        the previous move) before the arm arrives, as a teacher closes the hand while arriving."""
+        prev = self.items[-1] if self.items else None
+        lead = min(lead, prev.duration / 3) if isinstance(prev, _Move) else 0.0
+        self.items.append(_Grip(opening, GRIPPER_TIME * self.rng.uniform(0.85, 1.1), step, lead))
 
     @property
     def last_pose(self) -> np.ndarray:
@@ -185,6 +190,8 @@ class _Planner:
         sched = []          # (kind, t0, T, item)
         t = 0.0
         for i, it in enumerate(self.items):
+            if isinstance(it, _Grip):
+                t -= it.lead
             sched.append((t, it))
             nxt = self.items[i + 1] if i + 1 < len(self.items) else None
             if isinstance(it, _Move) and isinstance(nxt, _Move):
@@ -237,11 +244,13 @@ def _pick_and_place(st: TeacherState, arm: int, pl: _Planner, rng, home_pose, fr
     green_h = st.object_sizes.get("green_block", (0.09, 0.09, 0.06))[2]
     held = st.held.get(arm)
     on_green = (np.linalg.norm(red[:2] - green[:2]) < 0.03 and abs(red[2] - (green[2] + green_h / 2 + red_h / 2)) < 0.02)
-    transfer = dict(mean_speed=0.30, min_time=1.2, blend=(0.05, 0.2), bow=0.08, bow_up=0.10)
+    transfer = dict(mean_speed=0.30, min_time=1.2, bow=0.08, bow_up=0.10)
+    into_descent = (0.02, 0.08)       # little overlap before a descent onto an object
+    turn_around = (0.15, 0.30)        # more where the hand reverses (at home)
     if from_current and on_green and held is None:
         if st.gripper.get(arm, GRIPPER_OPEN) < GRIPPER_OPEN - 0.01:
             pl.grip(GRIPPER_OPEN, "release")
-        pl.move(home_pose, "return_home", **transfer)
+        pl.move(home_pose, "return_home", blend=turn_around, **transfer)
         return
     if not (from_current and held == "red_block"):
         if from_current and st.gripper.get(arm, GRIPPER_OPEN) < GRIPPER_OPEN - 0.01:
@@ -251,17 +260,17 @@ def _pick_and_place(st: TeacherState, arm: int, pl: _Planner, rng, home_pose, fr
         q_down = down_quat(yaw)
         above = np.concatenate([red[:3] + [rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01),
                                            rng.uniform(0.09, 0.14)], q_down])
-        pl.move(above, "reach_red", **transfer)
+        pl.move(above, "reach_red", blend=into_descent, **transfer)
         # 2. descend, grasp, lift (one skill in the thesis' segmentation)
         grasp = np.concatenate([red[:3] + [rng.uniform(-0.003, 0.003), rng.uniform(-0.003, 0.003),
                                            rng.uniform(0.0, 0.008)], q_down])
         pl.move(grasp, "grasp_lift", mean_speed=0.12, min_time=0.8)
-        pl.grip(GRIPPER_CLOSED, "grasp_lift")
+        pl.grip(GRIPPER_CLOSED, "grasp_lift", lead=rng.uniform(0.10, 0.18))
         lift = grasp.copy()
         lift[2] += rng.uniform(0.09, 0.14)
-        pl.move(lift, "grasp_lift", mean_speed=0.14, min_time=0.8, blend=(0.0, 0.15))
+        pl.move(lift, "grasp_lift", mean_speed=0.14, min_time=0.8, blend=(0.05, 0.2))
         # 3. home
-        pl.move(home_pose, "return_home_1", **transfer)
+        pl.move(home_pose, "return_home_1", blend=turn_around, **transfer)
         tool_to_block = red[2] - grasp[2]               # block centre relative to the tool, z
     else:
         ee = pl.last_pose
@@ -272,15 +281,15 @@ def _pick_and_place(st: TeacherState, arm: int, pl: _Planner, rng, home_pose, fr
     place_z = green[2] + green_h / 2 + red_h / 2 + 0.004 - tool_to_block
     xy = green[:2] + rng.uniform(-0.004, 0.004, 2)
     above = np.concatenate([xy, [place_z + rng.uniform(0.08, 0.13)], q_down])
-    pl.move(above, "place", **transfer)
+    pl.move(above, "place", blend=into_descent, **transfer)
     place = np.concatenate([xy, [place_z], q_down])
     pl.move(place, "place", mean_speed=0.12, min_time=0.8)
     pl.grip(GRIPPER_OPEN, "place")
     up = place.copy()
     up[2] += rng.uniform(0.08, 0.13)
-    pl.move(up, "place", mean_speed=0.14, min_time=0.8, blend=(0.0, 0.15))
+    pl.move(up, "place", mean_speed=0.14, min_time=0.8, blend=(0.05, 0.2))
     # 5. home
-    pl.move(home_pose, "return_home_2", **transfer)
+    pl.move(home_pose, "return_home_2", blend=turn_around, **transfer)
 
 
 def _whiteboard(st: TeacherState, arm: int, pl: _Planner, rng, variant: str, from_current: bool):
@@ -290,7 +299,8 @@ def _whiteboard(st: TeacherState, arm: int, pl: _Planner, rng, variant: str, fro
     pen = st.object_poses["marker"]
     box = st.object_poses["checkbox_robot"]
     pen_r, pen_h = st.object_sizes.get("marker", (0.011, 0.15))[:2]
-    transfer = dict(mean_speed=0.28, min_time=1.2, blend=(0.05, 0.2), bow=0.08, bow_up=0.10)
+    transfer = dict(mean_speed=0.28, min_time=1.2, bow=0.08, bow_up=0.10)
+    into_descent = (0.02, 0.08)
     held = st.held.get(arm)
     if not (from_current and held == "marker"):
         if from_current and st.gripper.get(arm, GRIPPER_OPEN) < GRIPPER_OPEN - 0.01:
@@ -298,13 +308,13 @@ def _whiteboard(st: TeacherState, arm: int, pl: _Planner, rng, variant: str, fro
         pen_top = pen[2] + pen_h / 2       # the pen stands upright in its holder
         q_down = down_quat(rng.uniform(-0.2, 0.2))
         above = np.concatenate([pen[:2] + rng.uniform(-0.005, 0.005, 2), [pen_top + rng.uniform(0.08, 0.12)], q_down])
-        pl.move(above, "reach_marker", **transfer)
+        pl.move(above, "reach_marker", blend=into_descent, **transfer)
         grasp = np.concatenate([pen[:2] + rng.uniform(-0.002, 0.002, 2), [pen_top - rng.uniform(0.025, 0.035)], q_down])
         pl.move(grasp, "grasp_lift", mean_speed=0.10, min_time=0.8)
-        pl.grip(GRIPPER_CLOSED, "grasp_lift")
+        pl.grip(GRIPPER_CLOSED, "grasp_lift", lead=rng.uniform(0.10, 0.25))
         lift = grasp.copy()
         lift[2] += rng.uniform(0.15, 0.19)                  # the pen's foot clears the holder's rim
-        pl.move(lift, "grasp_lift", mean_speed=0.12, min_time=1.0)
+        pl.move(lift, "grasp_lift", mean_speed=0.12, min_time=1.0, blend=(0.05, 0.2))
         tip_below_tool = (grasp[2] - (pen[2] - pen_h / 2))  # pen tip (bottom) below the tool frame
         q_draw = q_down
     else:
@@ -336,7 +346,7 @@ def _whiteboard(st: TeacherState, arm: int, pl: _Planner, rng, variant: str, fro
     for a, b in strokes:
         pa, pb_ = c + R @ np.array(a), c + R @ np.array(b)
         if first:
-            pl.move(np.concatenate([pa, [hover_z], q_draw]), "draw_x", **transfer)
+            pl.move(np.concatenate([pa, [hover_z], q_draw]), "draw_x", blend=into_descent, **transfer)
             first = False
         else:
             pl.move(np.concatenate([pa, [hover_z], q_draw]), "draw_x", mean_speed=0.10, min_time=0.5,

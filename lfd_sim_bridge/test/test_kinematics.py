@@ -101,6 +101,13 @@ def test_ik_trajectory_is_smooth_and_wraps_continuous_joints(kin):
     assert np.max(np.abs(np.diff(traj.q, axis=0))) < 0.1          # no flips between neighbours
     assert abs(traj.q[0, 6] - 3.0) < 0.2                          # stays near the seed, no 2 pi jump
     np.testing.assert_allclose(kin.fk(0, traj.q)[:, :3], poses[:, :3], atol=0.005)
+    # solved tightly, not left wherever the previous seed was already within 5 mm (no staircase)
+    assert traj.pos_err.max() < 5e-4
+    slow = np.repeat(p0[None], 50, axis=0)
+    slow[:, 0] += np.linspace(0, 0.01, 50)              # 1 cm in 50 samples
+    q_slow = kin.ik_trajectory(0, slow, q0).q
+    steps = np.linalg.norm(np.diff(kin.fk(0, q_slow)[:, :3], axis=0), axis=1)
+    assert steps.min() > 0.5 * 0.01 / 49
 
 
 def test_bad_input_raises_clear_errors(kin):
