@@ -47,6 +47,18 @@ def _check_reproduction(times, poses, grippers):
     return rmse / extent(poses), ang
 
 
+def _complete_bags() -> list[str]:
+    """Shipped bags whose recording finished (metadata custom_data lfd.state: complete)."""
+    import yaml
+
+    out = []
+    for meta in sorted(glob.glob(str(ROOT / "bags" / "**" / "metadata.yaml"), recursive=True)):
+        info = yaml.safe_load(pathlib.Path(meta).read_text()).get("rosbag2_bagfile_information", {})
+        if (info.get("custom_data") or {}).get("lfd.state") == "complete":
+            out.append(str(pathlib.Path(meta).parent))
+    return out
+
+
 def test_pr2_teacher_pick_and_place_steps():
     pytest.importorskip("pinocchio")
     from lfd_sim_bridge.kinematics import Pr2Kinematics
@@ -71,14 +83,19 @@ def test_pr2_teacher_pick_and_place_steps():
         print(f"{name}: {sl.sum()} samples, position RMSE {100 * err:.2f}% of the extent, worst angle {ang:.2f} deg")
 
 
-def test_recorded_bag_segment():
-    bags = sorted(str(pathlib.Path(p).parent) for p in glob.glob(str(ROOT / "bags" / "**" / "metadata.yaml"), recursive=True))
+def test_recorded_bag_segments():
+    """Every 2.5 s window (25 samples, the length of a typical segment) of the shipped recordings."""
+    bags = _complete_bags()
     if not bags:
         pytest.skip("no recorded bags under bags/ yet (lfd_sim_bridge ships them)")
     from lfd_data.bags import load_demonstrations
 
-    demo = load_demonstrations(bags[:1])[0]
-    arm = int(np.bincount(demo.active_arm).argmax())
-    a, b = max(demo.active_runs(arm), key=lambda r: r[1] - r[0])
-    b = min(b, a + 40)  # a 10 Hz segment of up to 4 s, as the segmentation yields
-    _check_reproduction(demo.times[a:b + 1], demo.ee_pose(arm)[a:b + 1], demo.gripper(arm)[a:b + 1])
+    worst = 0.0
+    for demo in load_demonstrations(bags):
+        for arm in (0, 1):
+            for a, b in demo.active_runs(arm):
+                for start in range(a, b - 24 + 1, 25):
+                    sl = slice(start, start + 25)
+                    err, ang = _check_reproduction(demo.times[sl], demo.ee_pose(arm)[sl], demo.gripper(arm)[sl])
+                    worst = max(worst, err)
+    print(f"{len(bags)} bags: worst position RMSE {100 * worst:.2f}% of the extent")
