@@ -2,7 +2,7 @@
 
     lfd frames bags/pick_place_* --segmentation seg.json [--output seg_frames.json]
                [--decisions decisions.json] [--distance-threshold 0.05] [--include-gripper]
-               [--include-world] [--object-pose-at end|start]
+               [--include-world] [--object-pose-at start|end]
 
 Reads the demonstrations from rosbag2 bags (``lfd_data.bags.load_demonstrations``) and a
 segmentation JSON (``lfd_data.Segmentation.load``); writes the segmentation with every
@@ -34,8 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"clustering threshold in metres (default {DEFAULT_DISTANCE_THRESHOLD})")
     parser.add_argument("--include-gripper", action="store_true", help="add the gripper frame as a candidate")
     parser.add_argument("--include-world", action="store_true", help="add the world frame as a candidate")
-    parser.add_argument("--object-pose-at", choices=("end", "start"), default="end",
-                        help="object pose that defines an object frame: at the segment's end (default) or start")
+    parser.add_argument("--object-pose-at", choices=("start", "end"), default="start",
+                        help="object pose that defines an object frame: at the segment's start (default) or end")
     parser.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
 
 

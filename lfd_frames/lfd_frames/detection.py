@@ -16,13 +16,23 @@ Clustering
     (demonstrations as given, then segment order), so the result is deterministic.
 
 Candidate frames (in this order, which is also the last tie-break)
-    one per task object (its recorded pose, by default at the segment's end: the contract's
-    ``demo.object_poses[seg.end, j]``; ``object_pose_at="start"`` uses the pose at the segment's
-    start, the one a robot observes before executing the skill), then ``"torso"`` (the identity:
+    one per task object, then ``"torso"`` (the identity:
     poses are recorded in the torso frame); optionally ``"gripper"`` (the end-effector pose at
     the segment's start, i.e. a motion relative to where the hand was) and ``"world"`` (the
     demonstration's torso pose at its first step: the data model records no base odometry, so
     for the stationary PR2 it coincides with the torso frame and is listed after it).
+
+Which recorded pose defines an object frame (``object_pose_at``)
+    ``"start"`` (default): the object's recorded pose at the segment's first step, i.e. where the
+    object was when the skill began: what a robot observes before executing the skill, and what
+    the executive shifts goals with. ``"end"``: its pose at the segment's last step
+    (``demo.object_poses[seg.end, j]``). The two agree for objects that stay still during the
+    segment; they differ for the object the robot carries. On the shipped PR2 recordings
+    ("end"), the red block sits under the gripper both at the end of grasp/lift and at the end
+    of place (once set on the green block), so the place end points join the grasp/lift ones in
+    one large red-block cluster and the place segments are wrongly given the red block; with
+    "start" every segment of all five recordings gets the thesis' frame (red, red, torso,
+    green, torso). Hence the default.
 
 Ties
     When several frames hold equally large clusters for a segment, the tie is broken, and
@@ -108,7 +118,7 @@ def candidate_frames(demos: Sequence[Demonstration], include_gripper: bool = Fal
     return frames
 
 
-def frame_pose(demo: Demonstration, segment, frame: str, object_pose_at: str = "end") -> np.ndarray | None:
+def frame_pose(demo: Demonstration, segment, frame: str, object_pose_at: str = "start") -> np.ndarray | None:
     """Pose (torso frame) of candidate ``frame`` for ``segment`` of ``demo``; None if the demo lacks that object."""
     if frame in (FRAME_TORSO,):
         return IDENTITY_POSE.copy()
@@ -166,7 +176,7 @@ def _validate(demos: Sequence[Demonstration], segmentation: Segmentation, distan
 
 def detect_frames(demos: Sequence[Demonstration], segmentation: Segmentation,
                   distance_threshold: float = DEFAULT_DISTANCE_THRESHOLD, include_gripper: bool = False,
-                  include_world: bool = False, object_pose_at: str = "end") -> tuple[Segmentation, list[FrameDecision]]:
+                  include_world: bool = False, object_pose_at: str = "start") -> tuple[Segmentation, list[FrameDecision]]:
     """Assign a coordinate frame to every segment (thesis Ch. 4.4.3).
 
     Returns a copy of ``segmentation`` with ``Segment.coordinate_frame`` filled and one

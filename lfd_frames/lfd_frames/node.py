@@ -5,8 +5,8 @@ the segmentation with ``Segment.coordinate_frame`` filled and one ``FrameDecisio
 (cluster sizes per candidate frame, tie flag, reason) out.
 
 Parameters: ``distance_threshold`` (m, default 0.05; used when a request gives <= 0),
-``object_pose_at`` ("end" or "start": which recorded object pose of a segment defines the object
-frame).
+``object_pose_at`` ("start", default, or "end": which recorded object pose of a segment defines
+the object frame; see :mod:`lfd_frames.detection`).
 
 Run: ``ros2 run lfd_frames frame_detection_node --ros-args -p distance_threshold:=0.04``
 """
@@ -43,7 +43,7 @@ class FrameDetectionNode(Node):
     def __init__(self) -> None:
         super().__init__("frame_detection")
         self.declare_parameter("distance_threshold", DEFAULT_DISTANCE_THRESHOLD)
-        self.declare_parameter("object_pose_at", "end")
+        self.declare_parameter("object_pose_at", "start")
         self.create_service(DetectFrames, "/lfd/detect_frames", self._detect)
         self.get_logger().info(
             f"frame detection ready on /lfd/detect_frames (distance_threshold="

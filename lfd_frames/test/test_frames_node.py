@@ -15,7 +15,8 @@ def test_detect_frames_service(ros_node, start_node):
     from lfd_data.conversions import demonstration_to_msg, segmentation_from_msg, segmentation_to_msg
     from lfd_msgs.srv import DetectFrames
 
-    proc = start_node("lfd_frames", "frame_detection_node", parameters={"distance_threshold": 0.05})
+    proc = start_node("lfd_frames", "frame_detection_node",
+                      parameters={"distance_threshold": 0.05, "object_pose_at": "end"})
     proc.wait_for(ros_node, services=[SERVICE])
     client = ros_node.create_client(DetectFrames, SERVICE)
     demos, seg = pick_and_place_set()
@@ -30,7 +31,8 @@ def test_detect_frames_service(ros_node, start_node):
     assert len(res.decisions) == len(out.segments())
     d0 = res.decisions[0]
     assert list(d0.candidate_frames) == ["red_block", "green_block", "torso"] and list(d0.cluster_sizes) == [5, 0, 0]
-    assert any(d.tie for d in res.decisions) and "none=1" in res.message
+    # object_pose_at=end: the place segments tie between the two blocks (the still one wins).
+    assert sum(d.tie for d in res.decisions) == 5 and "none=1" in res.message
 
     # Bad input: a NaN, a zero threshold is replaced by the parameter, an unknown demo; the node keeps serving.
     bad = [demonstration_to_msg(d) for d in demos]
@@ -55,7 +57,7 @@ def test_lfd_frames_cli(tmp_path, capsys):
     bags = [str(write_demonstration_bag(tmp_path / d.demo_id, d)) for d in demos]
     seg_path = tmp_path / "seg.json"
     seg.save(str(seg_path))
-    assert main(["frames", *bags, "--segmentation", str(seg_path), "--object-pose-at", "start"]) == 0
+    assert main(["frames", *bags, "--segmentation", str(seg_path)]) == 0
     out = Segmentation.load(str(tmp_path / "seg_frames.json"))
     for dl in out.demos:
         assert [s.coordinate_frame for s in dl.segments if s.label != 7] == EXPECTED_FRAMES
