@@ -14,9 +14,12 @@ API::
 A detected object's pose is the marker pose composed with the inverse of the marker's known
 offset on the object. What detection gives, the detector passes on: pixel noise from rendering and
 corner localisation, no detection when a marker is occluded (e.g. by the arm) or out of view, and
-the planar-pose ambiguity of small, steeply viewed squares (both IPPE solutions are computed and the
-one with the lower reprojection error is kept). Markers whose reprojection error exceeds
-``max_reprojection_error`` px are dropped.
+the planar-pose ambiguity of small, steeply viewed squares. Both IPPE solutions are computed; when
+their reprojection errors are close (ratio below ``ambiguity_ratio``) the pose is ambiguous and the
+detector keeps the solution whose object orientation is closer to the last pose it reported for
+that marker, or, with no history yet, to the object standing upright in the torso frame (task
+objects rest on the table); otherwise the lower-error solution. Markers whose reprojection error
+exceeds ``max_reprojection_error`` px are dropped. ``reset()`` forgets the history.
 """
 from __future__ import annotations
 
@@ -27,10 +30,11 @@ from typing import Iterable, Mapping
 import cv2
 import numpy as np
 
-from lfd_data.geometry import matrix_to_quat, pose_compose, pose_inverse
+from lfd_data.geometry import matrix_to_quat, pose_compose, pose_inverse, quat_angle, quat_to_matrix
 
 ARUCO_DICT_ID = cv2.aruco.DICT_4X4_50
-BORDER_CELLS = 1        # white cells around the 6-cell black square in the texture
+BORDER_CELLS = 0.5      # white margin (cells) around the 6-cell black square in the texture
+QUAD_SCALE = (6 + 2 * BORDER_CELLS) / 6   # textured square side / black square side
 
 
 def aruco_dictionary():
@@ -38,9 +42,9 @@ def aruco_dictionary():
 
 
 def marker_image(marker_id: int, cell_px: int = 32) -> np.ndarray:
-    """Grey image of marker ``marker_id`` with a one-cell white margin ((6 + 2) * cell_px square)."""
+    """Grey image of marker ``marker_id`` with a half-cell white margin ((6 + 1) * cell_px square)."""
     inner = cv2.aruco.generateImageMarker(aruco_dictionary(), int(marker_id), 6 * cell_px)
-    b = BORDER_CELLS * cell_px
+    b = int(round(BORDER_CELLS * cell_px))
     return cv2.copyMakeBorder(inner, b, b, b, b, cv2.BORDER_CONSTANT, value=255)
 
 
@@ -79,7 +83,7 @@ class FiducialDetector:
 
     def __init__(self, K, marker_sizes: Mapping[int, float],
                  objects: Mapping[int, tuple[str, np.ndarray]] | None = None, dist_coeffs=None,
-                 max_reprojection_error: float = 2.0):
+                 max_reprojection_error: float = 2.0, ambiguity_ratio: float = 1.6):
         self.K = np.asarray(K, float)
         if self.K.shape != (3, 3):
             raise ValueError(f"K must be 3x3, got {self.K.shape}")
@@ -87,6 +91,8 @@ class FiducialDetector:
         self.objects = {int(k): (str(v[0]), np.asarray(v[1], float)) for k, v in (objects or {}).items()}
         self.dist = np.zeros(5) if dist_coeffs is None else np.asarray(dist_coeffs, float)
         self.max_reprojection_error = float(max_reprojection_error)
+        self.ambiguity_ratio = float(ambiguity_ratio)
+        self._last: dict[int, np.ndarray] = {}
         params = cv2.aruco.DetectorParameters()
         # AprilTag-style edge refinement: on the rendered (aliased) images it removes the ~2 %
         # scale (depth) bias that sub-pixel corner refinement leaves (measured: mean depth error
@@ -116,33 +122,48 @@ class FiducialDetector:
                 out_i.append(int(i))
         return out_c, out_i
 
-    def marker_pose_in_camera(self, corners: np.ndarray, size: float):
-        """(pose (7,) of the marker in the optical frame, mean reprojection error px)."""
+    def reset(self) -> None:
+        """Forget the last reported poses (used to resolve ambiguous detections)."""
+        self._last.clear()
+
+    def marker_pose_candidates(self, corners: np.ndarray, size: float) -> list[tuple[np.ndarray, float]]:
+        """The IPPE solutions [(marker pose (7,) in the optical frame, mean reprojection error px)],
+        best first."""
         h = size / 2.0
         obj = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], float)
         img = np.asarray(corners, float).reshape(4, 1, 2)
-        n, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, self.K, self.dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        if n == 0:
-            return None, np.inf
-        best = int(np.argmin(np.asarray(errs).reshape(-1)))
-        rvec, tvec = rvecs[best], tvecs[best]
-        proj, _ = cv2.projectPoints(obj, rvec, tvec, self.K, self.dist)
-        err = float(np.mean(np.linalg.norm(proj.reshape(4, 2) - img.reshape(4, 2), axis=1)))
-        return _rodrigues_pose(rvec, tvec), err
+        n, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, self.K, self.dist, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        out = []
+        for rvec, tvec in zip(rvecs[:n], tvecs[:n]):
+            proj, _ = cv2.projectPoints(obj, rvec, tvec, self.K, self.dist)
+            err = float(np.mean(np.linalg.norm(proj.reshape(4, 2) - img.reshape(4, 2), axis=1)))
+            out.append((_rodrigues_pose(rvec, tvec), err))
+        return sorted(out, key=lambda c: c[1])
+
+    def marker_pose_in_camera(self, corners: np.ndarray, size: float):
+        """(pose (7,) of the marker in the optical frame, mean reprojection error px), lowest error."""
+        cands = self.marker_pose_candidates(corners, size)
+        return cands[0] if cands else (None, np.inf)
 
     def detect(self, rgb: np.ndarray, camera_pose_in_torso) -> list[Detection]:
         """Object poses (torso frame) for every known marker visible in ``rgb``."""
         cam = np.asarray(camera_pose_in_torso, float)
         out = []
         for corners, mid in zip(*self.detect_markers(rgb)):
-            pose_c, err = self.marker_pose_in_camera(corners, self.marker_sizes[mid])
-            if pose_c is None or not np.isfinite(err) or err > self.max_reprojection_error:
+            cands = self.marker_pose_candidates(corners, self.marker_sizes[mid])
+            if not cands or not np.isfinite(cands[0][1]) or cands[0][1] > self.max_reprojection_error:
                 continue
-            marker_t = pose_compose(cam, pose_c)
-            if mid in self.objects:
-                oid, offset = self.objects[mid]
-                obj_t = pose_compose(marker_t, pose_inverse(offset))
-            else:
-                oid, obj_t = f"marker_{mid}", marker_t
+            oid, offset = self.objects.get(mid, (f"marker_{mid}", np.array([0, 0, 0, 0, 0, 0, 1.0])))
+            poses = [(pose_compose(pose_compose(cam, pc), pose_inverse(offset)), pose_compose(cam, pc), e)
+                     for pc, e in cands]
+            choice = poses[0]
+            if len(poses) > 1 and poses[1][2] < self.ambiguity_ratio * max(poses[0][2], 1e-3):
+                if mid in self._last:
+                    ref = self._last[mid][3:]
+                    choice = min(poses[:2], key=lambda p: quat_angle(p[0][3:], ref))
+                else:       # upright: the object's z axis closest to the torso's
+                    choice = max(poses[:2], key=lambda p: quat_to_matrix(p[0][3:])[2, 2])
+            obj_t, marker_t, err = choice
+            self._last[mid] = obj_t
             out.append(Detection(oid, mid, obj_t, err, marker_t, corners))
         return out

@@ -57,6 +57,7 @@ from lfd_data.geometry import pose_compose, pose_inverse, quat_to_matrix
 from lfd_data.model import arm_index
 
 from .kinematics import ARM_PREFIX, DEFAULT_URDF, arm_joint_names
+from .fiducials import QUAD_SCALE
 from .scene import Scene
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
@@ -231,7 +232,7 @@ class Pr2Sim:
                                             rgbaColors=[rgba] * 5, physicsClientId=c)
         kw = {}
         if obj.marker is not None:
-            side = obj.marker.size * 8.0 / 6.0        # black square + one white cell each side
+            side = obj.marker.size * QUAD_SCALE        # black square + the white margin
             mvis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(QUAD_MESH), meshScale=[side, side, 1],
                                         physicsClientId=c)
             off = obj.marker.offset

@@ -229,6 +229,16 @@ class _Planner:
         return times, poses, grip, steps
 
 
+_KIN: Pr2Kinematics | None = None
+
+
+def _default_kinematics() -> Pr2Kinematics:
+    global _KIN
+    if _KIN is None:
+        _KIN = Pr2Kinematics()
+    return _KIN
+
+
 def _rng(rng) -> np.random.Generator:
     if isinstance(rng, np.random.Generator):
         return rng
@@ -374,7 +384,7 @@ def scripted_demonstration(task: str, scene_state_or_sim, rng, variant: str = ""
     if variant == "fast":
         speed *= 1.7
     a = arm_index(arm)
-    kin = kinematics if kinematics is not None else Pr2Kinematics()
+    kin = kinematics if kinematics is not None else _default_kinematics()
     st = state_from(scene_state_or_sim)
     from .sim import HOME_LEFT, MIRROR
     home_q = HOME_LEFT if a == 0 else HOME_LEFT * MIRROR
@@ -388,6 +398,15 @@ def scripted_demonstration(task: str, scene_state_or_sim, rng, variant: str = ""
         _whiteboard(st, a, pl, rng, variant, from_current_state)
     if not pl.items:
         raise TeacherError(f"nothing left to demonstrate for {task!r} from the current state")
+    # every waypoint must be reachable before the whole path is solved
+    for it in pl.items:
+        if isinstance(it, _Move):
+            res = kin.ik(a, it.pose, q0, restarts=3)
+            if not res.ok:
+                raise TeacherError(f"{task}: the teacher's waypoint for step {it.step!r} is out of reach "
+                                   f"(tool at {np.round(it.pose[:3], 3).tolist()} in the torso frame, best "
+                                   f"{res.pos_err * 1000:.0f} mm off); move the objects closer to the "
+                                   f"{'left' if a == 0 else 'right'} arm")
     times, poses, grip, steps = pl.sample(rate)
     traj = kin.ik_trajectory(a, poses, q0)
     if not traj.all_ok:

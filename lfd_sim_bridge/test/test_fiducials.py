@@ -14,7 +14,8 @@ def test_marker_images_decode_to_their_ids():
     det = FiducialDetector(np.array([[500.0, 0, 200], [0, 500, 200], [0, 0, 1]]), {i: 0.05 for i in range(50)})
     for mid in (0, 1, 2, 10, 13, 49):
         img = np.full((400, 400), 255, np.uint8)
-        img[72:328, 72:328] = marker_image(mid)
+        m = marker_image(mid)
+        img[80:80 + m.shape[0], 80:80 + m.shape[1]] = m
         corners, ids = det.detect_markers(np.repeat(img[:, :, None], 3, axis=2))
         assert ids == [mid]
 
@@ -49,6 +50,20 @@ def test_pose_error_within_1cm_3deg_at_table_distance(pp_sim):
             assert pe < 0.01 and re < 3.0, (oid, pe, re)
             n += 1
     assert n == 12
+
+
+def test_ambiguous_steep_view_is_resolved_upright(pp_sim):
+    """At the image's left edge the red block's marker has two IPPE poses of nearly equal
+    reprojection error (one tilted by ~95 deg); a fresh detector must report the upright one."""
+    pp_sim.reset(load_scene("pick_and_place").with_object_poses(
+        {"red_block": {"position": [0.6467, 0.4429], "yaw_deg": 25}}))
+    rgb, K, cam = pp_sim.render_head_camera()
+    det = FiducialDetector.for_scene(pp_sim.scene, K)
+    corners, ids = det.detect_markers(rgb)
+    cands = det.marker_pose_candidates(corners[ids.index(1)], 0.038)
+    assert len(cands) == 2 and cands[1][1] < 1.6 * cands[0][1]          # genuinely ambiguous
+    pe, re = _errors(pp_sim, det.detect(rgb, cam))["red_block"]
+    assert pe < 0.01 and re < 3.0
 
 
 def test_whiteboard_objects_are_detected_accurately():

@@ -11,7 +11,7 @@ def test_builtin_pick_and_place_matches_the_thesis_scene():
     assert red.size[0] < green.size[0] and red.mass < green.mass          # small red, larger heavier green
     assert red.rgba[0] > 0.8 and green.rgba[1] > 0.6
     assert red.pose[2] == pytest.approx(s.table.height + red.size[2] / 2)  # resting on the table
-    assert s.marker_sizes == {1: 0.033, 2: 0.066}
+    assert s.marker_sizes == {1: 0.038, 2: 0.075}
 
 
 def test_builtin_whiteboard_has_pen_holder_and_three_checkboxes_with_fiducials():
@@ -20,7 +20,7 @@ def test_builtin_whiteboard_has_pen_holder_and_three_checkboxes_with_fiducials()
     assert s.object("marker").marker is None and s.object("marker_holder").marker.face == "front"
     for cb in ("checkbox_robot", "checkbox_male", "checkbox_female"):
         off = s.object(cb).marker.offset
-        assert off[1] == pytest.approx(0.015 + 0.0254 + 0.04 * 8 / 6 / 2, abs=1e-3)   # one inch to the left
+        assert off[1] == pytest.approx(0.015 + 0.0254 + 0.04 * 7 / 6 / 2, abs=1e-3)   # one inch to the left
 
 
 def test_with_object_poses_moves_objects_and_their_attachments():

@@ -26,7 +26,7 @@ objects:
     mass: 0.10
     friction: 1.0
     pose: {position: [0.60, 0.32], yaw_deg: 0}
-    marker: {id: 1, size: 0.033, face: top}
+    marker: {id: 1, size: 0.038, face: top}     # black square; printed 0.0443 with its margin
   - id: green_block
     shape: box
     size: [0.09, 0.09, 0.06]
@@ -34,4 +34,4 @@ objects:
     mass: 1.0
     friction: 1.0
     pose: {position: [0.65, 0.05], yaw_deg: 0}
-    marker: {id: 2, size: 0.066, face: top}
+    marker: {id: 2, size: 0.075, face: top}

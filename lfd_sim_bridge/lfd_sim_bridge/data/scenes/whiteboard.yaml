@@ -33,8 +33,8 @@ objects:
     mass: 0
     attached_to: whiteboard
     pose: {position: [0.62, 0.06], yaw_deg: 0}
-    # 1 inch to the left of the box: 0.015 (half box) + 0.0254 + 0.0267 (half the printed quad)
-    marker: {id: 11, size: 0.04, offset: {position: [0.0, 0.067, 0.0015], quaternion: [0, 0, -0.70710678, 0.70710678]}}
+    # 1 inch to the left of the box: 0.015 (half box) + 0.0254 + 0.0233 (half the printed square)
+    marker: {id: 11, size: 0.04, offset: {position: [0.0, 0.0637, 0.0015], quaternion: [0, 0, -0.70710678, 0.70710678]}}
   - id: checkbox_male
     shape: box
     size: [0.03, 0.03, 0.002]
@@ -42,7 +42,7 @@ objects:
     mass: 0
     attached_to: whiteboard
     pose: {position: [0.72, 0.06], yaw_deg: 0}
-    marker: {id: 12, size: 0.04, offset: {position: [0.0, 0.067, 0.0015], quaternion: [0, 0, -0.70710678, 0.70710678]}}
+    marker: {id: 12, size: 0.04, offset: {position: [0.0, 0.0637, 0.0015], quaternion: [0, 0, -0.70710678, 0.70710678]}}
   - id: checkbox_female
     shape: box
     size: [0.03, 0.03, 0.002]
@@ -50,7 +50,7 @@ objects:
     mass: 0
     attached_to: whiteboard
     pose: {position: [0.82, 0.06], yaw_deg: 0}
-    marker: {id: 13, size: 0.04, offset: {position: [0.0, 0.067, 0.0015], quaternion: [0, 0, -0.70710678, 0.70710678]}}
+    marker: {id: 13, size: 0.04, offset: {position: [0.0, 0.0637, 0.0015], quaternion: [0, 0, -0.70710678, 0.70710678]}}
   - id: marker_holder
     shape: container
     size: [0.042, 0.042, 0.085]
@@ -58,7 +58,7 @@ objects:
     rgba: [0.25, 0.30, 0.75, 1]
     mass: 0
     pose: {position: [0.58, 0.34], yaw_deg: 0}
-    marker: {id: 10, size: 0.031, face: front}
+    marker: {id: 10, size: 0.035, face: front}
   - id: marker
     shape: cylinder
     size: [0.012, 0.15]      # radius, height
