@@ -135,8 +135,9 @@ class Pr2Sim:
         self._steps = 0
         self._urdf = Path(urdf_path) if urdf_path is not None else DEFAULT_URDF
         ground = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[5, 5, 0.05], physicsClientId=c)
-        gvis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[5, 5, 0.05], rgbaColor=[0.8, 0.8, 0.78, 1],
-                                    physicsClientId=c)
+        # The floor collides but is not drawn: in the head camera's view it would cover a third of
+        # the image and nearly double the CPU renderer's time per frame (measured 167 -> 99 ms).
+        gvis = -1
         self._ground = pb.createMultiBody(0, ground, gvis, [0, 0, -0.05], physicsClientId=c)
         self.scene = scene
         self._robot = pb.loadURDF(str(self._urdf), _pose_pos(scene.robot.base), scene.robot.base[3:],
