@@ -188,6 +188,29 @@ def test_whiteboard_draws_an_x_in_the_robot_checkbox(wb, kin):
         assert t[:, 2].max() < 8.0                            # the pen stays upright in the hand
 
 
+def test_whiteboard_correction_with_the_pen_in_hand_goes_on_to_draw(wb, kin):
+    wb.reset()
+    m = scripted_demonstration("whiteboard", wb, 4, kinematics=kin)[0]
+    t_draw = [s for s in m.steps if s[0] == "draw_x"][0][1]
+    stop = threading.Event()
+    t0 = wb.time
+    _execute(wb, [m], stop_event=stop, on_step=lambda s: stop.set() if s.time - t0 > t_draw - 0.2 else None)
+    assert wb.held_object(0) == "marker"
+    rest = scripted_demonstration("whiteboard", wb, 8, kinematics=kin, from_current_state=True)
+    assert [s[0] for s in rest[0].steps] == ["draw_x"]
+    box = wb.object_poses()["checkbox_robot"]
+    touches = []
+
+    def on_step(s):
+        tip, _ = _pen_tip(s)
+        if tip[2] - (box[2] + 0.001) < 0.006:
+            touches.append(tip[:2] - box[:2])
+
+    _execute(wb, rest, on_step=on_step)
+    t = np.array(touches)
+    assert len(t) > 100 and np.max(np.abs(t)) < 0.02
+
+
 def test_whiteboard_over_head_variant_shares_the_first_steps(wb, kin):
     wb.reset()
     m = scripted_demonstration("whiteboard", wb, 3, variant="over_head", kinematics=kin)[0]
