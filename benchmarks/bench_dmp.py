@@ -4,7 +4,8 @@
 For every demonstration (synthetic 10 Hz exemplars of 15-60 samples; the synthetic
 pick-and-place segments of lfd_frames' tests; and segments of the shipped bags under bags/ if
 there are any), each DMP learns from the demonstration and plans from its own start to its own
-goal at dt = 0.1 s. Reported: position RMSE as a percentage of the motion's extent, worst
+goal at dt = 0.1 s (lfd from the start velocity it estimated, ``demo_start_velocity``;
+movement_primitives from the first finite difference). Reported: position RMSE as a percentage of the motion's extent, worst
 orientation error (degrees), both at the demonstration's sample times, and the median wall time
 to learn and to plan (ms). movement_primitives (PyPI ``movement-primitives``, pure Python here:
 no Cython) uses its own defaults (alpha_y=25, beta_y=6.25, RBF forcing term, RK4, int_dt 1 ms)
@@ -33,14 +34,14 @@ from test_dmp_synthetic import exemplar, extent  # noqa: E402
 
 
 def demonstrations():
-    """(name, times, poses, grippers) of every benchmark demonstration."""
+    """(name, times, poses, grippers, lfd fit options) of every benchmark demonstration."""
     out = []
     for n in (15, 30, 60):
         for rot in (0.5, 2.0):
             t, p, g = exemplar(n, rotation=rot)
-            out.append((f"synthetic n={n} rot={rot}", t, p, g))
-        t, p, g = exemplar(n, noise=0.001, seed=n)
-        out.append((f"synthetic n={n} noise=1mm", t, p, g))
+            out.append((f"synthetic n={n} rot={rot}", t, p, g, {}))
+        t, p, g = exemplar(n, noise=0.001, seed=n)  # raw (unsmoothed) data: lfd's own smoothing on
+        out.append((f"synthetic n={n} noise=1mm raw", t, p, g, {"smoothing_window": 5}))
     from frames_synthetic import pick_and_place_set
 
     demos, seg = pick_and_place_set(n=2)
@@ -48,22 +49,24 @@ def demonstrations():
         for k, s in enumerate(seg.for_demo(d.demo_id, 0).segments):
             if s.length >= 5:
                 sl = slice(s.start, s.end + 1)
-                out.append((f"{d.demo_id} seg {k}", d.times[sl] - d.times[s.start], d.left_pose[sl], d.left_gripper[sl]))
-    bags = sorted(glob.glob(str(ROOT / "bags" / "*")))
-    if bags:
-        try:
-            from lfd_data.bags import load_demonstrations
+                out.append((f"{d.demo_id} seg {k}", d.times[sl] - d.times[s.start], d.left_pose[sl], d.left_gripper[sl], {}))
+    # Every 2.5 s window (25 samples, a typical segment) of the shipped recordings.
+    sys.path.insert(0, str(ROOT / "lfd_executive" / "test"))
+    from test_dmp_pr2 import _complete_bags
 
-            for d in load_demonstrations(bags[:2]):
-                for arm in (0, 1):
-                    for a, b in d.active_runs(arm):
-                        if b - a + 1 >= 15:
-                            sl = slice(a, min(b + 1, a + 40))
-                            out.append((f"bag {d.demo_id} arm {arm} steps {a}-{sl.stop - 1}",
-                                        d.times[sl] - d.times[a], d.ee_pose(arm)[sl], d.gripper(arm)[sl]))
-                            break
-        except Exception as exc:  # the benchmark still runs on the synthetic set
-            print(f"(could not read bags: {exc})")
+    bags = _complete_bags()
+    if bags:
+        from lfd_data.bags import load_demonstrations
+
+        for d in load_demonstrations(bags):
+            for arm in (0, 1):
+                for a, b in d.active_runs(arm):
+                    for start in range(a, b - 24 + 1, 25):
+                        sl = slice(start, start + 25)
+                        out.append((f"bag {d.demo_id} {'LR'[arm]} {start}-{start + 24}", d.times[sl] - d.times[start],
+                                    d.ee_pose(arm)[sl], d.gripper(arm)[sl], {}))
+    else:
+        print("(no complete recordings under bags/: synthetic demonstrations only)")
     return out
 
 
@@ -83,10 +86,11 @@ def timed(fn, repeats):
     return result, statistics.median(times)
 
 
-def run_lfd(t, p, g, basis, bases, repeats):
-    dmp, t_learn = timed(lambda: CartesianDmp.fit(t, p, g, basis=basis, num_bases=bases), repeats)
-    # Plan for the demonstration's duration (plus the settling the goal threshold asks for).
-    res, t_plan = timed(lambda: dmp.plan(p[0], g[0], p[-1], g[-1], dt=0.1, goal_threshold=0.01), repeats)
+def run_lfd(t, p, g, basis, bases, repeats, fit_kwargs):
+    dmp, t_learn = timed(lambda: CartesianDmp.fit(t, p, g, basis=basis, num_bases=bases, **fit_kwargs), repeats)
+    # From the demonstration's start state (pose and velocity), until within 1 cm of its goal.
+    res, t_plan = timed(lambda: dmp.plan(p[0], g[0], p[-1], g[-1], start_velocity=dmp.demo_start_velocity,
+                                         dt=0.1, goal_threshold=0.01), repeats)
     return errors(res.poses, p), t_learn, t_plan
 
 
@@ -104,8 +108,11 @@ def run_mp(t, p, bases, repeats):
 
     dmp, t_learn = timed(learn, repeats)
 
+    yd0 = np.zeros(6)
+    yd0[:3] = (y[1, :3] - y[0, :3]) / (t[1] - t[0])
+
     def plan():
-        dmp.configure(start_y=y[0], goal_y=y[-1])
+        dmp.configure(start_y=y[0], start_yd=yd0, goal_y=y[-1])
         return dmp.open_loop()
 
     (_, yp), t_plan = timed(plan, repeats)
@@ -133,18 +140,18 @@ def main() -> int:
     demos = demonstrations()
     methods = ["lfd fourier", "lfd rbf"] + ([f"movement_primitives {mp_version}"] if mp_version else [])
     print(f"{len(demos)} demonstrations, {args.bases} weights per dimension, median of {args.repeats} runs\n")
-    header = f"{'demonstration':<34s} {'method':<27s} {'pos RMSE %ext':>13s} {'max rot deg':>11s} {'learn ms':>9s} {'plan ms':>8s}"
+    header = f"{'demonstration':<38s} {'method':<27s} {'pos RMSE %ext':>13s} {'max rot deg':>11s} {'learn ms':>9s} {'plan ms':>8s}"
     print(header)
     print("-" * len(header))
     summary = {m: [] for m in methods}
-    for name, t, p, g in demos:
+    for name, t, p, g, kw in demos:
         for m in methods:
             if m.startswith("lfd"):
-                (e_pos, e_rot), tl, tp = run_lfd(t, p, g, m.split()[1], args.bases, args.repeats)
+                (e_pos, e_rot), tl, tp = run_lfd(t, p, g, m.split()[1], args.bases, args.repeats, kw)
             else:
                 (e_pos, e_rot), tl, tp = run_mp(t, p, args.bases, max(1, args.repeats // 2))
             summary[m].append((e_pos, e_rot, tl, tp))
-            print(f"{name:<34s} {m:<27s} {e_pos:13.3f} {e_rot:11.3f} {tl:9.2f} {tp:8.2f}")
+            print(f"{name:<38s} {m:<27s} {e_pos:13.3f} {e_rot:11.3f} {tl:9.2f} {tp:8.2f}")
     print("\nsummary (median over demonstrations; worst in brackets)")
     for m in methods:
         a = np.array(summary[m])

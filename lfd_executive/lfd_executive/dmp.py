@@ -29,14 +29,21 @@ demonstration's end ``T``: ``s(T) = exp(-alpha T / tau) = 0.05``, i.e. ``tau = a
 (with the default ``alpha = ln 20``, ``tau = T``). The weights are the linear least-squares
 solution (normal equations) over a dense grid of target samples.
 
-Derivatives of 10 Hz exemplars (typically 15-60 samples): each dimension is smoothed with a
-Savitzky-Golay filter (quadratic, 5-sample window = 0.5 s at 10 Hz; skipped below 5 samples),
-the smoothed samples are pinned back to the recorded start and end (a linear correction), then
-interpolated by a C2 cubic spline onto a 100 Hz grid, and velocities and accelerations are taken
-by second-order central finite differences on that grid (``numpy.gradient``). Orientation is
-smoothed in the rotation-vector chart at the goal, ``e(t) = 2 log(g * conj(q(t)))`` (continuous
-for a sign-continuous sequence), mapped back to quaternions, and the angular velocity is the
-central finite difference ``2 log(q_{k+1} * conj(q_{k-1})) / (2 h)``. After the demonstration's
+Derivatives of 10 Hz exemplars (typically 15-60 samples). Recorded demonstrations arrive
+smoothed: the demo recorder (lfd_sim_bridge.recording) applies a Savitzky-Golay filter
+(quadratic, 5 samples) to the 10 Hz series. The fit therefore, by default, does not smooth again
+(a second pass rounds off short features such as the corners of drawn strokes; on the shipped
+recordings it raised the worst reproduction error of 2.5 s windows from 0.6% to 2.6% of their
+extent). For raw data, ``smoothing_window=5`` applies the same filter (quadratic, 5-sample
+window = 0.5 s at 10 Hz, skipped below 5 samples), pinned back to the recorded start and end
+(a linear correction). The samples are then interpolated by a C2 cubic spline (not-a-knot; the
+quadratic through them for three samples) onto a 100 Hz grid, and velocities and accelerations
+are taken by second-order central finite differences on that grid (``numpy.gradient``).
+Orientation is handled in the rotation-vector chart at the goal, ``e(t) = 2 log(g * conj(q(t)))``
+(continuous for a sign-continuous sequence): smoothed and interpolated there, mapped back to
+quaternions, and the angular velocity is the central finite difference
+``2 log(q_{k+1} * conj(q_{k-1})) / (2 h)``. The initial velocity of the dense trajectory is kept
+as ``demo_start_velocity``: the start state that reproduces the exemplar. After the demonstration's
 end the exemplar is continued at rest at its goal for another ``T / 2`` (the phase decays from
 5% to about 1%), so the forcing term is fitted, not extrapolated, while the system settles.
 
@@ -77,7 +84,7 @@ U_END = 1.5                      # normalized log-phase at the end of the rest c
 FORCING_DIMENSIONS = 7           # x y z, rotation vector (3), gripper
 DENSE_RATE_HZ = 100.0
 INTEGRATION_STEP = 0.001         # seconds
-SMOOTHING_WINDOW = 5             # samples (0.5 s at 10 Hz)
+SMOOTHING_WINDOW = 0             # samples; 0: none (recordings arrive smoothed), 5 for raw 10 Hz data
 MIN_SAMPLES = 3
 DEFAULT_ANGLE_THRESHOLD = math.radians(2.0)
 DEFAULT_GRIPPER_THRESHOLD = 0.002
@@ -185,7 +192,7 @@ class CartesianDmp:
 
     def __init__(self, basis: str, num_bases: int, k_gain: float, d_gain: float, alpha: float, tau: float,
                  weights: np.ndarray, start_pose: np.ndarray, goal_pose: np.ndarray, start_gripper: float,
-                 goal_gripper: float, demo_duration: float) -> None:
+                 goal_gripper: float, demo_duration: float, demo_start_velocity=None) -> None:
         if basis not in BASES:
             raise DataError(f"unknown basis {basis!r} (expected one of {BASES})")
         self.basis = basis
@@ -196,6 +203,10 @@ class CartesianDmp:
         self.goal_pose = np.asarray(goal_pose, float).reshape(7)
         self.start_gripper, self.goal_gripper = float(start_gripper), float(goal_gripper)
         self.demo_duration = float(demo_duration)
+        # The demonstration's initial velocity (linear, angular) as the fit estimated it from the
+        # smoothed data: the start state that reproduces the exemplar. Not part of DmpParameters.
+        self.demo_start_velocity = np.zeros(6) if demo_start_velocity is None else \
+            np.asarray(demo_start_velocity, float).reshape(6)
         for name, v in (("k_gain", self.k_gain), ("d_gain", self.d_gain), ("alpha", self.alpha), ("tau", self.tau)):
             if not (math.isfinite(v) and v > 0):
                 raise DataError(f"DMP parameter {name} must be positive, got {v}")
@@ -289,7 +300,7 @@ class CartesianDmp:
         start_pose = np.concatenate([poses[0, :3], quats[0]])
         goal_pose = np.concatenate([poses[-1, :3], goal_q])
         return cls(basis, num_bases, k_gain, d_gain, alpha, tau, weights.T, start_pose, goal_pose,
-                   float(grippers[0]), float(grippers[-1]), duration)
+                   float(grippers[0]), float(grippers[-1]), duration, np.concatenate([vel[0, :3], omega[0]]))
 
     # -- forcing term -----------------------------------------------------------------------------
     def forcing(self, s: np.ndarray) -> np.ndarray:
@@ -373,7 +384,8 @@ class CartesianDmp:
                 "u_end": U_END, "forcing_dimensions": FORCING_DIMENSIONS,
                 "weights": self.weights.tolist(), "start_pose": self.start_pose.tolist(),
                 "goal_pose": self.goal_pose.tolist(), "start_gripper": self.start_gripper,
-                "goal_gripper": self.goal_gripper, "demo_duration": self.demo_duration}
+                "goal_gripper": self.goal_gripper, "demo_duration": self.demo_duration,
+                "demo_start_velocity": self.demo_start_velocity.tolist()}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "CartesianDmp":
@@ -386,7 +398,8 @@ class CartesianDmp:
                 raise DataError(f"Cartesian DMP basis domain {d.get('u_end')} differs from this version's {U_END}")
             return cls(d["basis"], int(d["num_bases"]), d["k_gain"], d["d_gain"], d["alpha"], d["tau"],
                        np.asarray(d["weights"], float), np.asarray(d["start_pose"], float),
-                       np.asarray(d["goal_pose"], float), d["start_gripper"], d["goal_gripper"], d["demo_duration"])
+                       np.asarray(d["goal_pose"], float), d["start_gripper"], d["goal_gripper"], d["demo_duration"],
+                       d.get("demo_start_velocity"))
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, DataError):
                 raise

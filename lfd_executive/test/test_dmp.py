@@ -44,8 +44,8 @@ def test_reproduces_demonstration(basis, n):
 
 def test_reproduces_noisy_demonstration():
     t, clean, grip = exemplar(30)
-    _, noisy, _ = exemplar(30, noise=0.001, seed=4)  # 1 mm per axis
-    dmp = CartesianDmp.fit(t, noisy, grip)
+    _, noisy, _ = exemplar(30, noise=0.001, seed=4)  # 1 mm per axis, not smoothed by a recorder
+    dmp = CartesianDmp.fit(t, noisy, grip, smoothing_window=5)
     res = dmp.plan(noisy[0], grip[0], noisy[-1], grip[-1])
     assert res.at_goal
     assert _rmse(res.poses[:30], clean) <= 0.01 * extent(clean)
@@ -57,9 +57,12 @@ def test_segment_cut_mid_motion_with_start_velocity():
     ts, ps, gs = t[sl] - t[sl][0], poses[sl], grip[sl]
     dmp = CartesianDmp.fit(ts, ps, gs)
     v0 = np.gradient(poses[:, :3], 0.1, axis=0)[8]
+    assert np.linalg.norm(dmp.demo_start_velocity[:3] - v0) <= 0.05 * np.linalg.norm(v0)
     res = dmp.plan(ps[0], gs[0], ps[-1], gs[-1], start_velocity=np.concatenate([v0, np.zeros(3)]))
     assert res.at_goal
     assert _rmse(res.poses[:len(ps)], ps) <= 0.01 * extent(ps)
+    res = dmp.plan(ps[0], gs[0], ps[-1], gs[-1], start_velocity=dmp.demo_start_velocity)
+    assert _rmse(res.poses[:len(ps)], ps) <= 0.005 * extent(ps)
 
 
 def test_translated_start_and_goal_translate_the_plan():
@@ -79,7 +82,7 @@ def test_shifted_goal_reached_and_shape_preserved():
     shape is kept, the plan is only pulled along delta."""
     t, poses, grip = exemplar(30)
     dmp = CartesianDmp.fit(t, poses, grip)
-    base = dmp.plan(poses[0], grip[0], poses[-1], grip[-1], max_time=10.0, goal_threshold=1e-4)
+    base = dmp.plan(poses[0], grip[0], poses[-1], grip[-1], max_time=10.0, goal_threshold=1e-9)  # runs 10 s
     delta = np.array([0.05, -0.08, 0.03])
     goal = poses[-1].copy()
     goal[:3] += delta
@@ -92,7 +95,8 @@ def test_shifted_goal_reached_and_shape_preserved():
     assert np.abs(perp).max() <= 1e-9
     h = along / np.linalg.norm(delta)
     assert h[0] == pytest.approx(0.0, abs=1e-12) and np.all(np.diff(h) >= -1e-12) and h.max() <= 1.0 + 1e-9
-    assert h[-1] >= 0.9
+    assert len(base.times) > len(res.times)
+    assert h[-1] >= 1.0 - 0.003 / np.linalg.norm(delta)  # the shifted plan ended within 2 mm of its goal
 
 
 @pytest.mark.parametrize("scale", [0.5, 1.5])

@@ -7,7 +7,8 @@ recorder does. (The teacher's joints come from IK with a 5 mm tolerance, so the 
 a few millimetres between samples; the recorder's smoothing is part of a recorded demonstration.)
 Each of its five steps (reach above the red block,
 grasp and lift, home, place, home) is learned as a DMP and reproduced from its own start state
-(pose and velocity: steps blend into each other, so most start moving) to its own goal.
+(pose and velocity, ``dmp.demo_start_velocity``: steps blend into each other, so most start
+moving) to its own goal.
 When recorded bags are shipped under bags/, a segment of one of them is reproduced as well.
 """
 from __future__ import annotations
@@ -18,24 +19,16 @@ import pathlib
 
 import numpy as np
 import pytest
-from lfd_data.geometry import quat_angle, quat_log, quat_multiply, quat_conjugate
+from lfd_data.geometry import quat_angle
 from lfd_executive.dmp import CartesianDmp
 from test_dmp_synthetic import extent
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
-def _start_velocity(times, poses):
-    """Linear and angular velocity at the first sample (one-sided difference of the 10 Hz data)."""
-    h = times[1] - times[0]
-    lin = (poses[1, :3] - poses[0, :3]) / h
-    ang = 2.0 * quat_log(quat_multiply(poses[1, 3:], quat_conjugate(poses[0, 3:]))) / h
-    return np.concatenate([lin, ang])
-
-
 def _check_reproduction(times, poses, grippers):
     dmp = CartesianDmp.fit(times - times[0], poses, grippers)
-    res = dmp.plan(poses[0], grippers[0], poses[-1], grippers[-1], start_velocity=_start_velocity(times, poses))
+    res = dmp.plan(poses[0], grippers[0], poses[-1], grippers[-1], start_velocity=dmp.demo_start_velocity)
     n = len(poses)
     rmse = np.sqrt(np.mean(np.sum((res.poses[:n, :3] - poses[:n, :3]) ** 2, axis=1)))
     ang = math.degrees(quat_angle(res.poses[:n, 3:], poses[:n, 3:]).max())
