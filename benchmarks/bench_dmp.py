@@ -16,7 +16,6 @@ Run: ``tools/with-overlay python benchmarks/bench_dmp.py [--repeats 5] [--bases 
 from __future__ import annotations
 
 import argparse
-import glob
 import pathlib
 import statistics
 import sys

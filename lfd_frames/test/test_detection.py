@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 from frames_synthetic import (
     EXPECTED_FRAMES,
-    LABELS,
     pick_and_place_set,
     segmentation_of,
     static_demo,
@@ -179,7 +178,6 @@ def test_bad_input_is_a_data_error():
 
 
 def test_shift_goal_keeps_6dof_offset():
-    rng = np.random.default_rng(0)
     goal = np.concatenate([[0.6, 0.1, 0.15], yaw_quat(0.3)])
     demo_frame = np.concatenate([[0.55, 0.05, 0.0], yaw_quat(-0.4)])
     current = np.concatenate([[0.7, -0.2, 0.02], yaw_quat(1.1)])
@@ -193,7 +191,6 @@ def test_shift_goal_keeps_6dof_offset():
         shift_goal(goal, "red_block", demo_frame, None)
     with pytest.raises(DataError, match="NaN"):
         shift_goal(goal, "red_block", demo_frame, np.full(7, np.nan))
-    del rng
 
 
 def test_shift_goal_in_scene_unknown_object():
@@ -210,7 +207,6 @@ def test_shift_goal_in_scene_unknown_object():
 
 
 def test_frame_decision_fields_mirror_message():
-    fields = set(FrameDecision.__dataclass_fields__)
-    assert fields == {"demo_id", "arm", "segment_index", "motion_category", "coordinate_frame", "candidate_frames",
-                      "cluster_sizes", "tie", "reason"}
-    assert LABELS == [0, 1, 2, 1, 2]
+    from lfd_msgs.msg import FrameDecision as FrameDecisionMsg
+
+    assert set(FrameDecision.__dataclass_fields__) == set(FrameDecisionMsg.get_fields_and_field_types())
