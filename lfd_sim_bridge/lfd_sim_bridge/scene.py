@@ -133,6 +133,7 @@ class CameraSettings:
     fov_deg: float = 36.0            # vertical field of view
     near: float = 0.05
     far: float = 4.0
+    noise_std: float = 2.0           # sensor noise, grey levels (std of a Gaussian per pixel/channel)
 
 
 @dataclass
@@ -211,7 +212,7 @@ class Scene:
                       "head_pan": float(r.head_pan), "head_tilt": float(r.head_tilt)},
             "camera": {"width": int(self.camera.width), "height": int(self.camera.height),
                        "fov_deg": float(self.camera.fov_deg), "near": float(self.camera.near),
-                       "far": float(self.camera.far)},
+                       "far": float(self.camera.far), "noise_std": float(self.camera.noise_std)},
             "table": {"size": [float(s) for s in self.table.size],
                       "position": [float(s) for s in self.table.position],
                       "height": float(self.table.height), "rgba": [float(c) for c in self.table.rgba]},
@@ -347,7 +348,9 @@ def scene_from_dict(d: Mapping, source: str = "") -> Scene:
     c = d.get("camera", {}) or {}
     cam = CameraSettings(width=int(c.get("width", 640)), height=int(c.get("height", 480)),
                          fov_deg=float(c.get("fov_deg", 36.0)), near=float(c.get("near", 0.05)),
-                         far=float(c.get("far", 4.0)))
+                         far=float(c.get("far", 4.0)), noise_std=float(c.get("noise_std", 2.0)))
+    if cam.width < 16 or cam.height < 16 or not 1.0 < cam.fov_deg < 170.0 or cam.noise_std < 0:
+        raise SceneError(f"{where}: camera needs width/height >= 16, 1 < fov_deg < 170, noise_std >= 0")
     raw = d.get("objects") or []
     if not isinstance(raw, list):
         raise SceneError(f"{where}: 'objects' must be a list")

@@ -23,6 +23,8 @@ API::
     sim.reset(scene=None)            # home posture, objects at the scene's poses
     sim.hold()                       # stop at once: cancel trajectories, hold current positions
     sim.render_head_camera() -> (rgb uint8 (H, W, 3), K (3, 3), camera optical-frame pose in torso)
+                                     # CPU renderer (ER_TINY_RENDERER), plus Gaussian sensor noise of
+                                     # scene.camera.noise_std grey levels drawn from the seeded rng
     sim.set_trajectory(arm, times, q (N, 7), gripper=None)   # followed by later step() calls
     sim.trajectory_active(arm) -> bool
     sim.execute(arm, times, q, gripper=None, stop_event=None, on_step=None) -> bool (False if stopped)
@@ -514,7 +516,12 @@ class Pr2Sim:
         img = pb.getCameraImage(cam.width, cam.height, view, proj, renderer=pb.ER_TINY_RENDERER,
                                 flags=pb.ER_NO_SEGMENTATION_MASK, shadow=0, lightDirection=[0.3, 0.2, 1.0],
                                 physicsClientId=self._cid)
-        rgb = np.asarray(img[2], dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3].copy()
+        rgb = np.asarray(img[2], dtype=np.uint8).reshape(cam.height, cam.width, 4)[:, :, :3]
+        if cam.noise_std > 0:       # sensor noise, seeded (Pr2Sim(seed=...))
+            noisy = rgb + self.rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(cam.noise_std)
+            rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+        else:
+            rgb = rgb.copy()
         return rgb, self.camera_matrix(), self.to_torso(wp)
 
     # -- teardown -------------------------------------------------------------------------------

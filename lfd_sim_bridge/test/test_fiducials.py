@@ -108,6 +108,26 @@ def test_detection_noise_is_realistic_not_zero(pp_sim):
     assert min(errs) > 1e-5 and len(set(np.round(errs, 6))) == 3
 
 
+def test_sensor_noise_is_seeded_and_jitters_detections():
+    scene = load_scene("pick_and_place")
+    a, b = Pr2Sim(scene, seed=1), Pr2Sim(scene, seed=1)
+    try:
+        img_a1, K, cam = a.render_head_camera()
+        img_a2, _, _ = a.render_head_camera()
+        img_b1, _, _ = b.render_head_camera()
+        assert np.array_equal(img_a1, img_b1)                 # same seed, same noise
+        assert not np.array_equal(img_a1, img_a2)             # a new frame, new noise
+        det = FiducialDetector.for_scene(scene, K)
+        p1 = {d.object_id: d.pose for d in det.detect(img_a1, cam)}
+        p2 = {d.object_id: d.pose for d in det.detect(img_a2, cam)}
+        assert set(p1) == set(p2) == {"red_block", "green_block"}
+        jitter = max(np.linalg.norm(p1[k][:3] - p2[k][:3]) for k in p1)
+        assert 0 < jitter < 0.005
+    finally:
+        a.close()
+        b.close()
+
+
 def test_bad_images():
     det = FiducialDetector(np.eye(3), {1: 0.03})
     assert det.detect(np.zeros((48, 64, 3), np.uint8), np.array([0, 0, 0, 0, 0, 0, 1.0])) == []

@@ -13,6 +13,7 @@ camera:
   fov_deg: 36             # vertical
   near: 0.05
   far: 4.0
+  noise_std: 2.0          # sensor noise, grey levels
 table:
   size: [0.70, 1.20, 0.04]   # x (depth), y (width), thickness
   position: [0.75, 0.0]      # centre of the top

@@ -14,6 +14,7 @@ camera:
   fov_deg: 36
   near: 0.05
   far: 4.0
+  noise_std: 2.0          # sensor noise, grey levels
 table:
   size: [0.70, 1.20, 0.04]
   position: [0.75, 0.0]
