@@ -36,12 +36,16 @@ Which recorded pose defines an object frame (``object_pose_at``)
 
 Ties
     When several frames hold equally large clusters for a segment, the tie is broken, and
-    reported (``FrameDecision.tie``, ``reason``), by preferring the frame that moved least during
-    the segment (translation of the frame origin from the segment's start to its end; equal
-    within 1 mm), then by candidate order. Rationale: a frame that moves during the segment
-    is typically an object the robot carries (after placing the red block on the green one, the
-    two block frames are rigidly related and hold equally large clusters); its pose when the
-    skill starts does not predict where the goal is, the still frame's does.
+    reported (``FrameDecision.tie``, ``reason``), by preferring (1) the frame that moved least
+    during the segment (translation of the frame origin from the segment's start to its end;
+    equal within 1 mm), then (2) the frame whose origin is nearest the segment's end point
+    (equal within 1 cm), then (3) candidate order. Rationale: (1) a frame that moves during the
+    segment is typically an object the robot carries (after placing the red block on the green
+    one, the two block frames are rigidly related and hold equally large clusters); its pose
+    when the skill starts does not predict where the goal is, the still frame's does. (2) Frames
+    of parts of one rigid body (the checkboxes of a whiteboard) always tie; the skill is about
+    the part it ends at (drawing in the "robot" checkbox). Any of the tied frames shifts the
+    goal identically when they are rigidly related, so (2) and (3) only choose the name.
 
 Default threshold: 5 cm. The task objects are blocks of a few centimetres; a teacher's
 end points relative to the relevant object repeat to about 1-2 cm, while configurations move
@@ -73,6 +77,9 @@ DEFAULT_DISTANCE_THRESHOLD = 0.05
 
 STILL_TOLERANCE = 1e-3
 """Frames whose origins moved by amounts within this many metres count as moving equally (ties)."""
+
+NEAR_TOLERANCE = 1e-2
+"""Frame origins whose distances to a segment's end point differ by less than this are equally near (ties)."""
 
 RESERVED_FRAMES = (FRAME_TORSO, FRAME_NONE, FRAME_GRIPPER, FRAME_WORLD)
 
@@ -219,7 +226,7 @@ def detect_frames(demos: Sequence[Demonstration], segmentation: Segmentation,
             for i, lab in zip(members, labels):
                 sizes[i, f] = counts[lab] if counts[lab] >= 2 else 0   # singleton clusters are dropped
         for i, r in enumerate(refs):
-            decision_of[(r.demo.demo_id, arm, r.segment_index)] = _decide(r, arm, label, frames, sizes[i], n)
+            decision_of[(r.demo.demo_id, arm, r.segment_index)] = _decide(r, arm, label, frames, sizes[i], n, object_pose_at)
 
     decisions: list[FrameDecision] = []
     for dl in out.demos:
@@ -230,7 +237,8 @@ def detect_frames(demos: Sequence[Demonstration], segmentation: Segmentation,
     return out, decisions
 
 
-def _decide(ref: _SegmentRef, arm: int, label: int, frames: list[str], sizes: np.ndarray, group_size: int) -> FrameDecision:
+def _decide(ref: _SegmentRef, arm: int, label: int, frames: list[str], sizes: np.ndarray, group_size: int,
+            object_pose_at: str) -> FrameDecision:
     seg = ref.segment
     where = f"segment {ref.segment_index} (steps {seg.start}-{seg.end}) of {ref.demo.demo_id!r}, {ARM_NAMES[arm]} arm, motion category {label}"
     clusters = ", ".join(f"{frames[f]}={int(sizes[f])}" for f in range(len(frames)) if sizes[f] > 0)
@@ -255,13 +263,24 @@ def _decide(ref: _SegmentRef, arm: int, label: int, frames: list[str], sizes: np
     motion = {f: _frame_motion(ref.demo, seg, frames[f]) for f in tied}
     least = min(motion.values())
     still = [f for f in tied if motion[f] <= least + STILL_TOLERANCE]
-    f = still[0]  # candidate order among the equally still frames
+    end_point = ref.demo.ee_pose(arm)[seg.end, :3]
+    dist = {f: float(np.linalg.norm(point_in_frame(frame_pose(ref.demo, seg, frames[f], object_pose_at), end_point)))
+            for f in still}
+    nearest = min(dist.values())
+    near = [f for f in still if dist[f] <= nearest + NEAR_TOLERANCE]
+    f = near[0]  # candidate order among the equally still, equally near frames
     decision.coordinate_frame = frames[f]
     decision.tie = True
-    moved = ", ".join(f"{frames[g]} moved {motion[g] * 100:.1f} cm" for g in tied)
-    rule = "it moved least during the segment" if len(still) < len(tied) else "candidate order (the tied frames moved equally)"
+    if len(still) < len(tied):
+        rule = "it moved least during the segment"
+    elif len(near) < len(still):
+        rule = "its origin is nearest the segment's end point"
+    else:
+        rule = "candidate order (the tied frames moved equally and are equally near)"
+    facts = ", ".join(f"{frames[g]} moved {motion[g] * 100:.1f} cm" + (f", {dist[g] * 100:.1f} cm away" if g in dist else "")
+                      for g in tied)
     decision.reason = (f"{where}: {frames[f]}; tie between {[frames[g] for g in tied]} with clusters of {best} "
-                       f"({clusters}); broken by {rule} ({moved})")
+                       f"({clusters}); broken by {rule} ({facts})")
     return decision
 
 

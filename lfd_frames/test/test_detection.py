@@ -114,6 +114,20 @@ def test_tie_between_still_frames_uses_candidate_order():
     assert all(x.tie and "candidate order" in x.reason for x in dec)
 
 
+def test_tie_between_still_frames_goes_to_the_nearest():
+    """Parts of one rigid body (three checkboxes on a board) always tie; the nearest part wins."""
+    demos, segs = [], []
+    for i in range(3):
+        ee = np.array([0.5 + 0.2 * i, 0.1 * i, 0.0])
+        boxes = {"box_far": _obj(ee - [0.2, 0, 0.02]), "box_here": _obj(ee - [0, 0, 0.02]), "box_mid": _obj(ee - [0.1, 0, 0.02])}
+        d, s = static_demo(f"board_{i}", ee, boxes)
+        demos.append(d)
+        segs.append([s])
+    _, dec = detect_frames(demos, segmentation_of(demos, segs))
+    assert [x.coordinate_frame for x in dec] == ["box_here"] * 3
+    assert all(x.tie and "nearest" in x.reason for x in dec)
+
+
 def test_segments_decided_per_arm():
     demos, segs = [], []
     for i in range(4):
