@@ -17,8 +17,9 @@ Publishes
   ``fiducial_noise`` false, the ground-truth poses of all objects (no rendering; for fast tests);
   ``/fiducials/ground_truth`` (ObjectPoseArray) at the same rate;
   ``/lfd/execution_status`` (lfd_msgs/ExecutionStatus) when a trajectory starts and ends;
-  ``/lfd/active_arm`` (std_msgs/UInt8) when the scripted teacher starts moving an arm (the
-  real PR2's teacher presses a joystick button).
+  ``/lfd/active_arm`` (std_msgs/UInt8) while the scripted teacher moves an arm: when each of
+  its motions starts and with every fiducial frame after that (the real PR2's teacher presses a
+  joystick button).
 Subscribes
   ``/left_arm/command``, ``/right_arm/command`` (trajectory_msgs/JointTrajectory: the arm's 7
   joints by name, any order; followed with joint position control along the timed points);
@@ -117,6 +118,7 @@ class SimBridgeNode(Node):
         self._busy_lock = threading.Lock()
         self._sequence = 0
         self._running = True
+        self._teacher_arm: int | None = None      # the arm the teacher moves now
 
         qos = QoSProfile(depth=100)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
@@ -165,6 +167,8 @@ class SimBridgeNode(Node):
                     if t >= next_fid - 1e-9:
                         self._publish_fiducials(t)
                         next_fid += fid_period
+                        if self._teacher_arm is not None:  # the teacher keeps its button pressed
+                            self.arm_pub.publish(UInt8(data=self._teacher_arm))
                 except Exception:  # the context goes away on SIGINT before this thread is joined
                     if not self.context.ok():
                         return
@@ -343,8 +347,9 @@ class SimBridgeNode(Node):
                     self.sim.time >= ts - 1e-9 and not self.sim.trajectory_active(a))
                 if not self._sim_time_wait(ready, stop):
                     break
-                self.arm_pub.publish(UInt8(data=arm))
                 with self._lock:
+                    self._teacher_arm = arm
+                    self.arm_pub.publish(UInt8(data=arm))
                     self.sim.set_trajectory(arm, m.times - m.times[0], m.q, m.gripper)
                 self._sequence += 1
                 self._status(arm, ExecutionStatus.EXECUTING, f"teacher motion {k + 1}/{len(motions)}")
@@ -365,6 +370,7 @@ class SimBridgeNode(Node):
             response.message = f"teacher failed: {exc}"
             self.get_logger().error(response.message)
         finally:
+            self._teacher_arm = None
             self._release()
         return response
 

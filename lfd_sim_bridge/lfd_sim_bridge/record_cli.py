@@ -160,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
     start("sim_bridge_node", {"scene": scene_name, "seed": str(args.seed), "real_time_factor": repr(float(args.real_time_factor)),
                               "fiducial_noise": not args.ground_truth_fiducials})
     start("demo_recorder_node", {"bag_dir": str(args.out.resolve()), "required_objects": required,
-                                 "raw_joint_state_hz": repr(float(args.raw_joint_state_hz))})
+                                 "raw_joint_state_hz": repr(float(args.raw_joint_state_hz)),
+                                 "max_sighting_age": "0.5"})   # sightings from before the reset do not count
     rclpy.init(domain_id=domain)
     node = rclpy.create_node("lfd_record")
     code = 0

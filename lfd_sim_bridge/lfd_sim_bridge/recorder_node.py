@@ -12,7 +12,9 @@ and ``/lfd/active_arm`` (std_msgs/UInt8). Services:
   ``/fiducials`` sighting of each object from before the start, which the demonstration uses
   until the object is seen again): a crash of this process leaves a readable bag that
   ``lfd bag repair`` completes.
-- ``/lfd/stop_recording`` (lfd_msgs/srv/StopRecording): builds the processed demonstration with
+- ``/lfd/stop_recording`` (lfd_msgs/srv/StopRecording): takes the messages the robot sent before
+  the call that are still queued (until one sent later arrives; at most 2 s), then builds the
+  processed demonstration with
   :func:`lfd_sim_bridge.recording.build_demonstration` (FK of both arms, resampled to
   ``rate_hz``, smoothed with ``smoothing``, last observed object poses, active arm and its
   switches), appends it on ``/lfd/demonstration`` (lfd_msgs/Demonstration), and closes the bag
@@ -26,7 +28,9 @@ the latest joint state at start to the latest at stop.
 Parameters: ``bag_dir`` (where generated bag paths go), ``rate_hz`` (10), ``smoothing``
 ("savgol" | "moving_average" | "none"), ``required_objects`` (string list),
 ``raw_joint_state_hz`` (0 = record every raw joint state; else at most this rate, to keep
-bags small; the demonstration is always built from every joint state received).
+bags small; the demonstration is always built from every joint state received),
+``max_sighting_age`` (s of robot time; 0 = any: an object whose latest sighting is older than
+this, e.g. from before a scene reset, counts as not seen).
 """
 from __future__ import annotations
 
@@ -58,6 +62,7 @@ class DemoRecorderNode(Node):
         self.smoothing = str(self.declare_parameter("smoothing", "savgol").value)
         self.required_objects = [str(x) for x in self.declare_parameter("required_objects", [""]).value if x]
         self.raw_joint_state_hz = float(self.declare_parameter("raw_joint_state_hz", 0.0).value)
+        self.max_sighting_age = float(self.declare_parameter("max_sighting_age", 0.0).value)
         if self.smoothing not in rec.SMOOTHING_METHODS:
             raise DataError(f"parameter smoothing={self.smoothing!r}; expected one of {rec.SMOOTHING_METHODS}")
         self.kinematics = rec.pr2_recorder_kinematics()
@@ -92,9 +97,21 @@ class DemoRecorderNode(Node):
             self.get_logger().error(f"cannot write {topic} to {self._writer.path}: {exc}")
         return t
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _after_stop(self, info) -> bool:
+        """True for a message sent after /lfd/stop_recording was called (it belongs to no demo)."""
+        stop = self._session.get("stop_wall_ns")
+        if stop is None:
+            return False
+        if info.get("source_timestamp", 0) > stop:
+            self._session["drained"].set()
+            return True
+        return False
+
+    def _on_joint_state(self, msg: JointState, info) -> None:
         t = time_from_msg(msg.header.stamp)
         with self._lock:
+            if self._session is not None and self._after_stop(info):
+                return
             self._latest_js_ns = t
             if self._session is None:
                 return
@@ -107,12 +124,12 @@ class DemoRecorderNode(Node):
                 self._last_raw_js_ns = t
                 self._bag_write("/joint_states", msg, t)
 
-    def _on_fiducials(self, msg: ObjectPoseArray) -> None:
+    def _on_fiducials(self, msg: ObjectPoseArray, info) -> None:
         t = time_from_msg(msg.header.stamp)
         with self._lock:
             for o in msg.objects:
                 self._sightings[o.object_id] = (t, o)
-            if self._session is None:
+            if self._session is None or self._after_stop(info):
                 return
             for o in msg.objects:
                 p = o.pose.pose
@@ -120,9 +137,9 @@ class DemoRecorderNode(Node):
                     p.position.x, p.position.y, p.position.z, p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w])
             self._bag_write("/fiducials", msg, t)
 
-    def _on_active_arm(self, msg: UInt8) -> None:
+    def _on_active_arm(self, msg: UInt8, info) -> None:
         with self._lock:
-            if self._session is None:
+            if self._session is None or self._after_stop(info):
                 return
             if msg.data not in (0, 1):
                 self.get_logger().warning(f"ignoring active arm {msg.data} (expected 0=left or 1=right)")
@@ -155,9 +172,12 @@ class DemoRecorderNode(Node):
                 response.message = f"active_arm must be 0 (left) or 1 (right), got {request.active_arm}"
                 return response
             required = [o for o in request.required_objects if o] or self.required_objects
-            missing = [o for o in required if o not in self._sightings]
+            too_old = lambda o: (self.max_sighting_age > 0  # noqa: E731
+                                 and self._latest_js_ns - self._sightings[o][0] > self.max_sighting_age * 1e9)
+            missing = [o for o in required if o not in self._sightings or too_old(o)]
             if missing:
-                response.message = (f"not starting: task objects {missing} have not been seen on /fiducials yet "
+                response.message = (f"not starting: task objects {missing} have not been seen on /fiducials yet"
+                                    f"{f' (within {self.max_sighting_age:g} s)' if self.max_sighting_age > 0 else ''} "
                                     f"(seen: {sorted(self._sightings)})")
                 return response
             demo_id = request.demo_id or self._new_demo_id(request.task_name)
@@ -205,14 +225,22 @@ class DemoRecorderNode(Node):
             return response
 
     def _stop(self, request: StopRecording.Request, response: StopRecording.Response):
+        # Everything the robot sent before this call belongs to the demonstration, also what is
+        # still queued: keep taking messages until one sent after now arrives (or 2 s pass).
         with self._lock:
-            session, writer = self._session, self._writer
-            self._session, self._writer = None, None
-            end_ns = self._latest_js_ns
+            session = self._session
+            if session is not None:
+                session["stop_wall_ns"] = time.time_ns()
+                session["drained"] = threading.Event()
         response.success = False
         if session is None:
             response.message = "not recording"
             return response
+        session["drained"].wait(timeout=2.0)
+        with self._lock:
+            writer = self._writer
+            self._session, self._writer = None, None
+            end_ns = self._latest_js_ns
         response.bag_path, response.demo_id = str(session["path"]), session["demo_id"]
         try:
             demo = rec.build_demonstration(

@@ -164,7 +164,29 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     np.testing.assert_allclose(q_now(left), [held[j] for j in left], atol=0.01)  # it stays there
     assert abs(held[left[0]] - q0[0]) < 0.25  # far from the 20 s target
 
-    # 4. bad input is refused with a clear answer
+    # 4. stop also ends a teacher demonstration at once (and the teacher publishes its arm)
+    from std_msgs.msg import UInt8
+
+    from lfd_msgs.srv import RunTeacher
+
+    arms = []
+    ros_node.create_subscription(UInt8, "/lfd/active_arm", arms.append, 50)
+    teach = ros_node.create_client(RunTeacher, "/lfd/run_teacher")
+    assert teach.wait_for_service(timeout_sec=10)
+    call_service(ros_node, ros_node.create_client(ResetScene, "/lfd/reset_scene"), ResetScene.Request(), 10)
+    fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", seed=2))
+    _collect(ros_node, 1.5, None)
+    t_stop = time.monotonic()
+    assert call_service(ros_node, ros_node.create_client(Trigger, "/lfd/stop"), Trigger.Request(), 10).success
+    rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
+    assert time.monotonic() - t_stop < 3.0
+    assert not fut.result().success and "stopped" in fut.result().message
+    assert arms and all(a.data == 0 for a in arms)
+    q_held = q_now(left)
+    _collect(ros_node, 0.5, None)
+    np.testing.assert_allclose(q_now(left), q_held, atol=0.01)
+
+    # 5. bad input is refused with a clear answer
     bad = _traj(left[:6], q0[:6], 1.0)
     fut = client.send_goal_async(ExecuteTrajectory.Goal(arm=0, trajectory=bad))
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
@@ -175,7 +197,7 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     assert not fut.result().accepted
 
-    # 5. reset the scene with new object poses (world frame)
+    # 6. reset the scene with new object poses (world frame)
     reset = ros_node.create_client(ResetScene, "/lfd/reset_scene")
     obj = SceneObject(object_id="red_block")
     obj.pose.position.x, obj.pose.position.y, obj.pose.position.z = 0.55, 0.25, 0.78

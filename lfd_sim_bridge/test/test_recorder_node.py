@@ -219,7 +219,11 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     d = bags.read_demonstration(s.bag_path)
     assert d.equals(derive_demonstration(s.bag_path))          # bag round trip, exact
     assert d.demo_id == "sim_demo_01" and d.object_ids == ["red_block", "green_block"] and d.marker_ids == [1, 2]
-    assert 8.0 < d.duration < 14.0 and np.all(d.active_arm == 0) and not d.arm_switches
+    import re
+
+    taught = float(re.search(r"([0-9.]+) s sim time", t.message).group(1))
+    assert taught - 0.1 <= d.duration < taught + 5.0          # nothing of the teacher's motion is cut off
+    assert np.all(d.active_arm == 0) and not d.arm_switches
     red0, green0 = d.object_poses[0, 0], d.object_poses[0, 1]
     red1 = d.object_poses[-1, 0]
     assert np.hypot(*(red1[:2] - green0[:2])) < 0.03 and red1[2] > green0[2] + 0.03   # stacked on the green block
@@ -235,3 +239,34 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
             topics=[bags.DEMONSTRATION_TOPIC])]
     assert len(decoded) == 1 and decoded[0].decoded_message.demo_id == "sim_demo_01"
     assert len(decoded[0].decoded_message.steps) == d.num_steps
+
+
+def test_lfd_record_makes_one_bag_per_demonstration_and_never_overwrites(tmp_path):
+    """`lfd record` (the command that regenerates bags/) brings the graph up and drives it."""
+    import subprocess
+
+    root = pathlib.Path(__file__).resolve().parents[2]
+    cfg = tmp_path / "configs.yaml"
+    cfg.write_text("scene: whiteboard\nconfigurations:\n"
+                   "  - whiteboard: {position: [0.70, -0.04], yaw_deg: 6}\n    marker_holder: {position: [0.55, 0.29]}\n")
+    cmd = [str(root / ".venv" / "bin" / "lfd"), "record", "--task", "whiteboard", "--configurations", str(cfg),
+           "--out", str(tmp_path / "out"), "--variant", "over_head", "--seed", "4", "--ground-truth-fiducials",
+           "--real-time-factor", "3", "--domain-id", os.environ["ROS_DOMAIN_ID"]]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "wb_01: configuration 1, variant over_head, seed 4" in p.stdout
+    d = bags.read_demonstration(tmp_path / "out" / "wb_01")
+    assert d.demo_id == "wb_01" and d.task_name == "whiteboard"
+    assert d.object_ids == ["marker_holder", "checkbox_robot", "checkbox_male", "checkbox_female"]
+    # the holder was seen where the configuration put it (in the torso frame)
+    from lfd_sim_bridge.scene import load_scene
+    from lfd_sim_bridge.sim import Pr2Sim
+
+    with Pr2Sim(load_scene("whiteboard").with_object_poses({"whiteboard": {"position": [0.70, -0.04], "yaw_deg": 6},
+                                                             "marker_holder": {"position": [0.55, 0.29]}})) as sim:
+        truth = sim.object_poses()
+    np.testing.assert_allclose(d.object_poses[0, 0, :3], truth["marker_holder"][:3], atol=0.01)
+    np.testing.assert_allclose(d.object_poses[0, 1, :3], truth["checkbox_robot"][:3], atol=0.01)
+    assert d.left_pose[-1, 2] > d.left_pose[0, 2] + 0.3          # over_head: the hand ends up high
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "exist already" in again.stderr
