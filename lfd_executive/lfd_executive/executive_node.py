@@ -43,7 +43,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from lfd_data import ARM_NAMES, DataError, Observation
 from lfd_data.conversions import duration_to_msg, pose_from_msg, pose_to_msg
 
-from lfd_executive.replay import METHODS, PrimitiveRecord, TaskReplayer
+from lfd_executive.replay import METHODS, PrimitiveRecord, TaskReplayer, Unreachable, joint_plan, observation_from_joints
 from lfd_executive.task_model import TaskModel
 
 
@@ -102,46 +102,31 @@ class DdsRobot:
         return np.array([js.position[index[n]] for n in names], float)
 
     def observe(self, wait: float = 5.0) -> Observation:
-        from lfd_sim_bridge.recording import GRIPPER_JOINTS
-
         deadline = time.monotonic() + wait
         while True:
             with self._lock:
-                have_joints = self._joints is not None
+                js = self._joints
                 missing = [o for o in self.object_ids if o not in self._objects]
-            if have_joints and not missing:
+                objects = [self._objects.get(o) for o in self.object_ids]
+            if js is not None and not missing:
                 break
             if time.monotonic() > deadline:
-                if not have_joints:
+                if js is None:
                     raise DataError("no /joint_states received from the robot")
                 raise DataError(f"task objects missing from view: {missing} (no fiducial detection)")
             time.sleep(0.05)
-        poses = [self.kinematics.fk(arm, self.joint_positions(self.kinematics.arm_joint_names(arm))) for arm in (0, 1)]
-        grippers = self.joint_positions(list(GRIPPER_JOINTS))
-        with self._lock:
-            objects = np.array([self._objects[o] for o in self.object_ids]).reshape(len(self.object_ids), 7)
-            js = self._joints
-        return Observation(left_pose=poses[0], right_pose=poses[1], left_gripper=float(grippers[0]),
-                           right_gripper=float(grippers[1]), object_ids=list(self.object_ids), object_poses=objects,
-                           joint_names=list(js.name), joint_positions=np.asarray(js.position, float))
+        return observation_from_joints(self.kinematics, list(js.name), js.position, self.object_ids, objects)
 
     def execute_plan(self, arm: int, plan, cancel: threading.Event | None) -> tuple[bool, str]:
-        names = self.kinematics.arm_joint_names(arm)
-        seed = self.joint_positions(names)
-        ik = self.kinematics.ik_trajectory(arm, plan.poses, seed)
-        if not ik.all_ok:
-            worst = int(np.argmax(ik.pos_err))
-            return False, (f"unreachable: IK fails at {int(np.sum(~ik.ok))} of {len(ik.ok)} plan points "
-                           f"(worst {1000 * ik.pos_err[worst]:.0f} mm / {ik.rot_err[worst]:.1f} deg at t={plan.times[worst]:.1f} s)")
-        times = np.asarray(plan.times, float) - float(plan.times[0])
-        velocities = np.gradient(ik.q, times, axis=0) if len(times) > 1 else np.zeros_like(ik.q)
-        velocities[0] = 0.0
-        velocities[-1] = 0.0
-        traj = JointTrajectory(joint_names=names)
+        try:
+            jp = joint_plan(self.kinematics, arm, plan, self.joint_positions(self.kinematics.arm_joint_names(arm)))
+        except Unreachable as exc:
+            return False, str(exc)
+        traj = JointTrajectory(joint_names=self.kinematics.arm_joint_names(arm))
         traj.header.frame_id = "torso_lift_link"
-        traj.points = [JointTrajectoryPoint(positions=ik.q[i].tolist(), velocities=velocities[i].tolist(),
-                                            time_from_start=duration_to_msg(times[i])) for i in range(len(times))]
-        goal = ExecuteTrajectory.Goal(arm=int(arm), trajectory=traj, gripper_positions=[float(g) for g in plan.grippers])
+        traj.points = [JointTrajectoryPoint(positions=jp.positions[i].tolist(), velocities=jp.velocities[i].tolist(),
+                                            time_from_start=duration_to_msg(jp.times[i])) for i in range(len(jp.times))]
+        goal = ExecuteTrajectory.Goal(arm=int(arm), trajectory=traj, gripper_positions=jp.grippers.tolist())
         if not self._execute.wait_for_server(timeout_sec=5.0):
             return False, "the robot's /lfd/execute_trajectory action is not available"
         handle = wait_future(self._execute.send_goal_async(goal), 10.0, "sending the trajectory")
@@ -149,12 +134,8 @@ class DdsRobot:
             return False, "the robot rejected the trajectory"
         result_future = handle.get_result_async()
         try:
-            wait_future(result_future, float(times[-1]) + 30.0, "executing the trajectory", cancel)
-        except InterruptedError:
-            handle.cancel_goal_async()
-            self.stop()
-            return False, "interrupted"
-        except TimeoutError as exc:
+            wait_future(result_future, float(jp.times[-1]) + 30.0, "executing the trajectory", cancel)
+        except (InterruptedError, TimeoutError) as exc:
             handle.cancel_goal_async()
             self.stop()
             return False, str(exc)

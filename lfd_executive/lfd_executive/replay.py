@@ -76,8 +76,57 @@ class ReplayResult:
     duration: float = 0.0
 
 
-class ReplayStopped(RuntimeError):
-    pass
+class Unreachable(DataError):
+    """A plan the arm cannot follow (IK fails)."""
+
+
+@dataclass
+class JointPlan:
+    """A DMP plan converted to joint space: what the robot executes."""
+
+    times: np.ndarray        # (N,) from 0
+    positions: np.ndarray    # (N, 7)
+    velocities: np.ndarray   # (N, 7), zero at both ends
+    grippers: np.ndarray     # (N,)
+
+
+def joint_plan(kinematics, arm: int, plan, q_seed: np.ndarray) -> JointPlan:
+    """Cartesian plan -> smooth joint trajectory (thesis 4.4.4: IK, then spline timing).
+
+    IK is solved point by point, each seeded with the previous solution (no branch flips);
+    velocities are finite differences of the IK solution on the plan's time grid, zero at the
+    ends, so the robot's spline interpolation through the points is smooth.
+    """
+    ik = kinematics.ik_trajectory(arm, plan.poses, q_seed)
+    if not ik.all_ok:
+        worst = int(np.argmax(ik.pos_err))
+        raise Unreachable(f"unreachable: IK fails at {int(np.sum(~ik.ok))} of {len(ik.ok)} plan points "
+                          f"(worst {1000 * ik.pos_err[worst]:.0f} mm / {ik.rot_err[worst]:.1f} deg at t={plan.times[worst]:.1f} s)")
+    times = np.asarray(plan.times, float) - float(plan.times[0])
+    velocities = np.gradient(ik.q, times, axis=0) if len(times) > 1 else np.zeros_like(ik.q)
+    velocities[0] = velocities[-1] = 0.0
+    return JointPlan(times, ik.q, velocities, np.asarray(plan.grippers, float))
+
+
+def observation_from_joints(kinematics, joint_names, joint_positions, object_ids, object_poses) -> Observation:
+    """The observation of Ch. 5.3.2 from a joint state (FK of both arms, gripper joints) and object poses."""
+    from lfd_sim_bridge.recording import GRIPPER_JOINTS
+
+    index = {n: i for i, n in enumerate(joint_names)}
+    q = np.asarray(joint_positions, float)
+
+    def pick(names):
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise DataError(f"the joint state lacks joints {missing}")
+        return q[[index[n] for n in names]]
+
+    poses = [kinematics.fk(arm, pick(kinematics.arm_joint_names(arm))) for arm in (0, 1)]
+    grippers = pick(list(GRIPPER_JOINTS))
+    return Observation(left_pose=poses[0], right_pose=poses[1], left_gripper=float(grippers[0]),
+                       right_gripper=float(grippers[1]), object_ids=list(object_ids),
+                       object_poses=np.asarray(object_poses, float).reshape(len(object_ids), 7),
+                       joint_names=list(joint_names), joint_positions=q)
 
 
 def shifted_goal(model: TaskModel, exemplar, observation: Observation) -> tuple[np.ndarray, float]:
