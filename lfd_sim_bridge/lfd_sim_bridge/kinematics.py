@@ -14,6 +14,9 @@ API::
     kin.ik(arm, pose, q_seed, pos_tol=0.005, rot_tol_deg=2.0, max_iters=200, restarts=4)
         -> IkResult(q (7,), ok, pos_err [m], rot_err [deg])   # unpacks as (q, ok, pos_err, rot_err)
     kin.ik_trajectory(arm, poses (N, 7), q_seed, ...) -> IkTrajectory(q (N, 7), ok (N,), pos_err (N,), rot_err (N,))
+    kin.torso_pose_in_base(torso_lift) -> pose (7,) of torso_lift_link in base_footprint
+
+One instance is not thread-safe (it reuses Pinocchio's data buffers): use one per thread.
 
 IK is damped least squares (Levenberg-Marquardt style, Wampler 1986): dq = J^T (J J^T + l^2 I)^-1 e
 with the 6-D error e (position, rotation vector of R_target R^T, both in torso axes), joints clamped
@@ -136,6 +139,11 @@ class Pr2Kinematics:
 
     def continuous_mask(self, arm) -> np.ndarray:
         return self._arms[arm_index(arm)].continuous.copy()
+
+    def torso_pose_in_base(self, torso_lift: float = 0.0) -> np.ndarray:
+        """Pose of torso_lift_link in base_footprint for a torso lift (m)."""
+        T = self._arms[0].world_T_torso
+        return np.concatenate([T.translation + [0.0, 0.0, float(torso_lift)], matrix_to_quat(T.rotation)])
 
     # -- forward kinematics ---------------------------------------------------------------------
     def _tool_in_torso(self, m: _ArmModel, q: np.ndarray) -> pin.SE3:

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from lfd_data.geometry import (matrix_to_quat, pose_compose, pose_inverse, quat_canonical, quat_conjugate,
-                               quat_exp, quat_log, quat_multiply, quat_normalize, quat_to_matrix)
+                               quat_exp, quat_log, quat_multiply, quat_normalize)
 from lfd_data.model import DataError, arm_index
 
 from .kinematics import Pr2Kinematics
@@ -56,8 +56,6 @@ TASKS = {"pick_and_place": ("", "fast"), "whiteboard": ("", "over_head")}
 GRIPPER_OPEN = 0.09
 GRIPPER_CLOSED = 0.0
 GRIPPER_TIME = 0.45          # s to close/open (finger speed 0.12 m/s per pad in the simulator)
-TORSO_Z_OFFSET = 0.051 + 0.739675   # base_footprint -> base_link -> torso_lift_joint origin (z)
-TORSO_X_OFFSET = -0.05
 
 
 class TeacherError(DataError):
@@ -88,18 +86,14 @@ class TeacherState:
     object_sizes: dict[str, tuple] = field(default_factory=dict)
 
 
-def _torso_in_world(scene: Scene) -> np.ndarray:
-    lift = np.array([TORSO_X_OFFSET, 0, TORSO_Z_OFFSET + scene.robot.torso_lift, 0, 0, 0, 1.0])
-    return pose_compose(scene.robot.base, lift)
-
-
-def state_from(source) -> TeacherState:
+def state_from(source, kinematics: Pr2Kinematics | None = None) -> TeacherState:
     """A TeacherState from a Pr2Sim, a Scene or a TeacherState."""
     if isinstance(source, TeacherState):
         return source
     from .sim import HOME_LEFT, MIRROR, GRIPPER_MAX
     if isinstance(source, Scene):
-        inv = pose_inverse(_torso_in_world(source))
+        kin = kinematics if kinematics is not None else _default_kinematics()
+        inv = pose_inverse(pose_compose(source.robot.base, kin.torso_pose_in_base(source.robot.torso_lift)))
         return TeacherState(
             object_poses={o.id: pose_compose(inv, o.pose) for o in source.objects},
             arm_q={0: HOME_LEFT.copy(), 1: HOME_LEFT * MIRROR}, gripper={0: GRIPPER_MAX, 1: GRIPPER_MAX},
@@ -385,7 +379,7 @@ def scripted_demonstration(task: str, scene_state_or_sim, rng, variant: str = ""
         speed *= 1.7
     a = arm_index(arm)
     kin = kinematics if kinematics is not None else _default_kinematics()
-    st = state_from(scene_state_or_sim)
+    st = state_from(scene_state_or_sim, kin)
     from .sim import HOME_LEFT, MIRROR
     home_q = HOME_LEFT if a == 0 else HOME_LEFT * MIRROR
     home_pose = kin.fk(a, home_q)

@@ -1,6 +1,5 @@
 """Grasping: the closed gripper holds the red block through a lift and a carry, and lets go."""
 import numpy as np
-import pytest
 
 from lfd_data.geometry import matrix_to_quat
 from lfd_sim_bridge.kinematics import Pr2Kinematics

@@ -231,3 +231,17 @@ def test_teacher_errors(kin):
                                0, kinematics=kin)
     with pytest.raises(TeacherError, match="needs an object"):
         scripted_demonstration("whiteboard", scene, 0, kinematics=kin)
+
+
+def test_scene_state_matches_the_simulator(kin):
+    """Planning from a Scene (robot at home) sees the objects where the simulator has them."""
+    from lfd_sim_bridge.teacher import state_from
+    scene = load_scene("whiteboard")
+    sim = Pr2Sim(scene)
+    try:
+        a, b = state_from(scene, kin), state_from(sim)
+        for oid in scene.object_ids:
+            np.testing.assert_allclose(a.object_poses[oid][:3], b.object_poses[oid][:3], atol=2e-3)
+        np.testing.assert_allclose(a.arm_q[0], b.arm_q[0], atol=1e-6)
+    finally:
+        sim.close()
