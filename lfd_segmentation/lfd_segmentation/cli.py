@@ -1,0 +1,125 @@
+"""``lfd segment INPUT... --out RESULT.json``: BP-AR-HMM segmentation of bags or a .npz file.
+
+INPUT is a bag folder (or a folder of bag folders), or a NumPy ``.npz`` holding one T x D float
+array per demonstration (taken in sorted key order; all treated as one arm, 'left').
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+from lfd_data import ARM_LEFT, ARM_NAMES, DataError, DemoLabels, Segmentation, segments_from_labels
+from lfd_segmentation.config import SegmentationConfig
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    d = SegmentationConfig()
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="bag folder(s), or one .npz of T x D arrays")
+    p.add_argument("--out", required=True, metavar="RESULT.json", help="where to write the segmentation")
+    p.add_argument("--chains", type=int, default=d.chains, help=f"MCMC chains (default {d.chains})")
+    p.add_argument("--iterations", type=int, default=d.iterations, help=f"sweeps per chain (default {d.iterations})")
+    p.add_argument("--seed", type=int, default=d.seed, help=f"master seed (default {d.seed})")
+    p.add_argument("--jobs", type=int, default=d.jobs, help="worker processes (default: one per CPU core)")
+    p.add_argument("--ar-order", type=int, default=d.ar_order, help=f"VAR order r (default {d.ar_order})")
+    p.add_argument("--smoothing-radius", type=int, default=d.smoothing_radius,
+                   help=f"moving-average radius before segmenting (default {d.smoothing_radius})")
+    p.add_argument("--library", metavar="FILE", help="skill library to recognise (frozen modes)")
+    p.add_argument("--save-library", metavar="FILE", help="save the learned modes as a skill library")
+    p.add_argument("--plot", metavar="FIG.png", help="write a Figure-4.4-style plot")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+class ProgressBar:
+    def __init__(self, stream=sys.stderr, width: int = 30) -> None:
+        self.stream, self.width = stream, width
+        self.t0 = time.time()
+        self.last = 0.0
+
+    def __call__(self, p) -> None:
+        now = time.time()
+        if now - self.last < 0.2 and p.fraction < 1.0:
+            return
+        self.last = now
+        n = int(round(self.width * p.fraction))
+        self.stream.write(f"\r[{'#' * n}{'.' * (self.width - n)}] {100 * p.fraction:5.1f}%  chain {p.chain + 1}/{p.total_chains}"
+                          f" ({ARM_NAMES[p.arm]})  iter {p.iteration}/{p.total_iterations}  logL {p.log_likelihood:.1f}"
+                          f"  modes {p.num_modes}  {now - self.t0:5.1f}s ")
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def _load_npz(path: str) -> tuple[list[str], list[np.ndarray]]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = sorted(z.files)
+            arrays = [np.asarray(z[k]) for k in names]
+    except (OSError, ValueError) as exc:
+        raise DataError(f"cannot read {path}: {exc}") from exc
+    if not names:
+        raise DataError(f"{path} holds no arrays")
+    for n, a in zip(names, arrays):
+        if a.ndim != 2 or a.dtype.kind not in "fiu":
+            raise DataError(f"{path}: demonstration {n!r} is not a T x D numeric array (shape {a.shape}, dtype {a.dtype})")
+    return names, [a.astype(float) for a in arrays]
+
+
+def run(args: argparse.Namespace) -> int:
+    from lfd_segmentation.core import fit, segment_demonstrations
+    from lfd_segmentation.library import SkillLibrary
+
+    cfg = SegmentationConfig(chains=args.chains, iterations=args.iterations, seed=args.seed, jobs=args.jobs,
+                             ar_order=args.ar_order, smoothing_radius=args.smoothing_radius)
+    bar = None if args.quiet else ProgressBar()
+    try:
+        cfg.check()
+        library = SkillLibrary.load(args.library) if args.library else None
+        npz = [p for p in args.inputs if str(p).endswith(".npz")]
+        if npz and len(args.inputs) > 1:
+            raise DataError("give either one .npz file or bag folders, not both")
+        t0 = time.time()
+        if npz:
+            names, arrays = _load_npz(npz[0])
+            res = fit(arrays, cfg, names=[f"demonstration {n!r}" for n in names], library=library, arm=ARM_LEFT,
+                      progress=bar)
+            demos = []
+            for n, lab in zip(names, res.sequence_labels):
+                demos.append(DemoLabels(n, ARM_LEFT, lab, segments_from_labels(lab, n, ARM_LEFT)))
+            model = {"format": "lfd.segmentation_model", "version": 1, "seed": cfg.seed, "config": cfg.to_dict(),
+                     "arms": [res.model], "wall_time_s": time.time() - t0}
+            seg = Segmentation(demos, res.num_modes, res.log_likelihood, cfg.seed, res.best_chain, res.chains, model)
+            plot_items = [(n, a, lab) for n, a, lab in zip(names, arrays, res.sequence_labels)]
+        else:
+            from lfd_data.bags import load_demonstrations
+            demos_in = load_demonstrations(args.inputs)
+            seg = segment_demonstrations(demos_in, cfg, library=library, progress=bar)
+            by_id = {d.demo_id: d for d in demos_in}
+            plot_items = [(f"{d.demo_id} ({ARM_NAMES[d.arm]})", by_id[d.demo_id].arm_state(d.arm), d.labels)
+                          for d in seg.demos]
+        if bar is not None:
+            bar.close()
+        seg.save(args.out)
+        if args.save_library:
+            SkillLibrary.from_segmentation(seg).save(args.save_library)
+        if args.plot:
+            from lfd_segmentation.plot import plot_segmentation
+            plot_segmentation(plot_items, args.plot, title=f"BP-AR-HMM segmentation (seed {cfg.seed}, "
+                              f"{seg.num_motion_categories} motion categories)")
+    except DataError as exc:
+        if bar is not None:
+            bar.close()
+        print(f"lfd segment: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\nlfd segment: interrupted", file=sys.stderr)
+        return 130
+    nseg = sum(len(d.segments) for d in seg.demos)
+    print(f"segmented {len(seg.demos)} demonstration(s) into {nseg} segments of {seg.num_motion_categories} motion "
+          f"categories; log likelihood {seg.log_likelihood:.2f} (best chain {seg.best_chain}, seed {seg.seed}); "
+          f"{time.time() - bar.t0 if bar else 0:.1f} s -> {args.out}")
+    return 0

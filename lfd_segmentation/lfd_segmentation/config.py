@@ -1,0 +1,86 @@
+"""Settings of the BP-AR-HMM segmentation (thesis Ch. 4.4.2; Fox et al. 2009/2014).
+
+Symbols. We use the thesis' / Fox et al. (AOAS 2014) symbols:
+
+- ``ibp_mass`` is the beta-process / IBP mass **alpha** (the toolbox's ``gamma0``; hyperprior
+  ``a_gamma = 0.1, b_gamma = 1`` there),
+- ``transition_gamma`` is the Dirichlet transition concentration **gamma** (the toolbox's
+  ``alpha0``; hyperprior ``a_alpha = b_alpha = 1``),
+- ``sticky_kappa`` is the self-transition bias **kappa** (hyperprior ``a_kappa = 100, b_kappa = 1``).
+
+Gamma hyperpriors are shape/rate. Defaults follow the settings Niekum used with the toolbox
+(github:HongminWu/BP-AR-HMM ``utilities/test_Scott_Niekum.m``): VAR(1), MNIW prior with M = 0,
+K = I, nu = d + 2, S0 = 2.0 * diag(cov(first differences)) of the preprocessed data (the
+comments there suggest a scale between 0.75 and 5.0 when the segmentation is poor, nu = d + 6
+when it over-segments), two initial blocks per sequence, 10 chains; the kept chain is the one
+with the largest marginal log likelihood at its last sweep.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+
+@dataclass
+class SegmentationConfig:
+    # -- MCMC ---------------------------------------------------------------------------------
+    chains: int = 10                 # independent chains (thesis: 10)
+    iterations: int = 1000           # sweeps per chain (thesis: 1000)
+    seed: int = 0                    # master seed; chain c gets its own seed derived from it (reported)
+    jobs: int = 0                    # worker processes (0 = one per CPU core, at most `chains`)
+    # -- model --------------------------------------------------------------------------------
+    ar_order: int = 1                # r of the VAR(r) emissions (thesis: 1)
+    affine: bool = False             # add a constant term to each VAR mode (not in the thesis' setting)
+    nu_offset: float = 2.0           # nu = d + nu_offset (toolbox: 2; 6 when over-segmenting)
+    sigma_scale: float = 2.0         # S0 = sigma_scale * diag(cov(diff)) (toolbox: 2.0; try 0.75-5.0)
+    k_precision: float = 1.0         # K = k_precision * I, the column precision of the matrix-normal prior on A
+    prior_mean: str = "zero"         # M: "zero" (toolbox) or "identity" (A centred on a random walk y_t = y_{t-1})
+    # hyperparameter initial values (prior means) and Gamma(shape, rate) hyperpriors
+    ibp_mass: float = 0.1            # alpha (IBP mass)
+    ibp_mass_prior: tuple = (0.1, 1.0)
+    transition_gamma: float = 1.0    # gamma (transition Dirichlet concentration)
+    transition_gamma_prior: tuple = (1.0, 1.0)
+    sticky_kappa: float = 100.0      # kappa (sticky self-transition bias)
+    sticky_kappa_prior: tuple = (100.0, 1.0)
+    resample_hyperparameters: bool = True
+    # -- moves --------------------------------------------------------------------------------
+    initial_blocks: int = 2          # initial mode sequence: this many blocks per sequence, unique labels
+    data_driven_birth: bool = True   # birth proposals fitted on a random window (Hughes et al. 2012)
+    birth_window: tuple = (15, 100)  # window length range for data-driven births
+    # -- preprocessing (thesis Ch. 4.4.2 / toolbox) -------------------------------------------
+    smoothing_radius: int = 0        # moving-average radius; 0 = none (our recorder already smooths at 10 Hz;
+                                     # the toolbox smooths raw joint logs with radius 10)
+    min_diff_std: float = 1e-3       # floor (raw units per step) for the first-difference std used to scale a
+                                     # dimension, so nearly constant dimensions (a still gripper, a fixed
+                                     # orientation) are not blown up into pure noise
+    # -- reporting ----------------------------------------------------------------------------
+    progress_every: int = 10         # progress callbacks every this many sweeps
+    keep_trace: bool = True          # keep every chain's log-likelihood trace
+
+    def to_dict(self) -> dict:
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SegmentationConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in names}
+        return cls(**kw)
+
+    def replace(self, **kw) -> "SegmentationConfig":
+        return dataclasses.replace(self, **{k: v for k, v in kw.items() if v is not None})
+
+    def check(self) -> "SegmentationConfig":
+        from lfd_data import DataError
+        if self.chains < 1 or self.iterations < 1:
+            raise DataError(f"chains and iterations must be >= 1 (got {self.chains}, {self.iterations})")
+        if self.ar_order < 1:
+            raise DataError(f"ar_order must be >= 1 (got {self.ar_order})")
+        if self.nu_offset <= 1.0 or self.sigma_scale <= 0 or self.k_precision <= 0:
+            raise DataError("nu_offset must be > 1, sigma_scale and k_precision > 0")
+        if self.prior_mean not in ("zero", "identity"):
+            raise DataError(f"prior_mean must be 'zero' or 'identity' (got {self.prior_mean!r})")
+        if self.initial_blocks < 1:
+            raise DataError("initial_blocks must be >= 1")
+        return self
+

@@ -1,0 +1,441 @@
+"""Compiled hot loops of the BP-AR-HMM sampler (numba, ``cache=True`` so worker processes reuse them).
+
+All kernels are deterministic given their inputs: random numbers come in as uniforms drawn by
+the chain's own ``numpy.random.Generator``, so a seed fixes a chain's whole trajectory.
+
+Notation (Fox et al. 2014, Sec. 4): ``LL[k, t]`` is the log-likelihood of step t of a sequence
+under motion category k's VAR parameters; ``eta[j, k]`` are a sequence's unnormalised transition
+weights (the transition row of j is ``eta[j, f] / sum(eta[j, f])`` over the sequence's features
+``f``); ``starts`` holds the steps where a new chunk begins (the start of a sequence, or a forced
+break where the active arm switched, Ch. 5.3.1): there the mode is drawn from the initial
+distribution, uniform over the sequence's features.
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_JIT = dict(cache=True, nogil=True)
+
+
+@nb.njit(**_JIT)
+def _transition(eta, feats, nf, P):
+    for a in range(nf):
+        s = 0.0
+        for b in range(nf):
+            v = eta[feats[a], feats[b]]
+            P[a, b] = v
+            s += v
+        for b in range(nf):
+            P[a, b] /= s
+
+
+@nb.njit(**_JIT)
+def forward_log_marginal(LL, eta, feats, nf, starts):
+    """log p(y_{1:T} | F_i, eta_i, theta): forward filtering with the mode sequence summed out."""
+    T = LL.shape[1]
+    if nf == 0:
+        return -np.inf
+    P = np.empty((nf, nf))
+    _transition(eta, feats, nf, P)
+    alpha = np.empty(nf)
+    new = np.empty(nf)
+    lik = np.empty(nf)
+    total = 0.0
+    ci = 0
+    ns = starts.shape[0]
+    for t in range(T):
+        c = -np.inf
+        for a in range(nf):
+            v = LL[feats[a], t]
+            lik[a] = v
+            if v > c:
+                c = v
+        if c == -np.inf:
+            return -np.inf
+        for a in range(nf):
+            lik[a] = math.exp(lik[a] - c)
+        if ci < ns and starts[ci] == t:
+            ci += 1
+            for a in range(nf):
+                new[a] = lik[a] / nf
+        else:
+            for b in range(nf):
+                s = 0.0
+                for a in range(nf):
+                    s += alpha[a] * P[a, b]
+                new[b] = s * lik[b]
+        z = 0.0
+        for a in range(nf):
+            z += new[a]
+        if not (z > 0.0):
+            return -np.inf
+        for a in range(nf):
+            alpha[a] = new[a] / z
+        total += math.log(z) + c
+    return total
+
+
+@nb.njit(**_JIT)
+def _active(f, feats):
+    n = 0
+    for k in range(f.shape[0]):
+        if f[k]:
+            feats[n] = k
+            n += 1
+    return n
+
+
+@nb.njit(**_JIT)
+def _forward_scaled(lik, col, feats, nf, P, starts, base):
+    """Forward filtering on likelihoods pre-scaled per step (``lik[t, j] = exp(LL - c_t)``);
+    returns NaN when the scaled values underflow (the caller then works in the log domain)."""
+    T = lik.shape[0]
+    alpha = np.empty(nf)
+    new = np.empty(nf)
+    total = base
+    ci = 0
+    ns = starts.shape[0]
+    for t in range(T):
+        if ci < ns and starts[ci] == t:
+            ci += 1
+            for a in range(nf):
+                new[a] = lik[t, col[feats[a]]] / nf
+        else:
+            for b in range(nf):
+                s = 0.0
+                for a in range(nf):
+                    s += alpha[a] * P[a, b]
+                new[b] = s * lik[t, col[feats[b]]]
+        z = 0.0
+        for a in range(nf):
+            z += new[a]
+        if not (z > 1e-250):
+            return np.nan
+        for a in range(nf):
+            alpha[a] = new[a] / z
+        total += math.log(z)
+    return total
+
+
+@nb.njit(**_JIT)
+def sample_shared_features(LL, eta, f, counts, n_objects, movable, starts, log_u, cur_ll, ignore_likelihood):
+    """Metropolis-Hastings flips of the shared features of one sequence (Fox et al. 2014, Sec. 4.1).
+
+    For every feature k that some other object uses (``counts[k] - f[k] > 0``) propose
+    ``f_ik -> 1 - f_ik``; the IBP prior gives ``p(f_ik = 1 | F_-ik) = m_-ik / N`` and the
+    likelihood ratio comes from forward filtering with the mode sequence marginalised. Updates
+    ``f`` and ``counts`` in place and returns the log marginal likelihood of the final state.
+    The per-step likelihoods of the candidate features are exponentiated once (scaled by their
+    per-step maximum); a proposal whose scaled values underflow is recomputed in the log domain.
+    """
+    K = f.shape[0]
+    T = LL.shape[1]
+    feats = np.empty(K, np.int64)
+    col = np.full(K, -1, np.int64)
+    nc = 0
+    for k in range(K):
+        if movable[k] or f[k]:
+            col[k] = nc
+            nc += 1
+    lik = np.empty((T, max(nc, 1)))
+    base = 0.0
+    if not ignore_likelihood:
+        for t in range(T):
+            c = -np.inf
+            for k in range(K):
+                if col[k] >= 0 and LL[k, t] > c:
+                    c = LL[k, t]
+            base += c
+            for k in range(K):
+                if col[k] >= 0:
+                    lik[t, col[k]] = math.exp(LL[k, t] - c)
+    P = np.empty((K, K))
+    for k in range(K):
+        if not movable[k]:
+            continue
+        m = counts[k] - f[k]
+        if m <= 0:
+            continue
+        f[k] = 1 - f[k]
+        nf = _active(f, feats)
+        if nf == 0:
+            new_ll = -np.inf
+        elif ignore_likelihood:
+            new_ll = 0.0
+        else:
+            _transition(eta, feats, nf, P)
+            new_ll = _forward_scaled(lik, col, feats, nf, P, starts, base)
+            if np.isnan(new_ll):
+                new_ll = forward_log_marginal(LL, eta, feats, nf, starts)
+        f[k] = 1 - f[k]
+        if f[k] == 1:   # propose turning it off
+            log_r = math.log(n_objects - m) - math.log(m) + new_ll - cur_ll
+        else:           # propose turning it on
+            log_r = math.log(m) - math.log(n_objects - m) + new_ll - cur_ll
+        if new_ll > -np.inf and log_u[k] < log_r:
+            if f[k] == 1:
+                f[k] = 0
+                counts[k] -= 1
+            else:
+                f[k] = 1
+                counts[k] += 1
+            cur_ll = new_ll
+    return cur_ll
+
+
+@nb.njit(**_JIT)
+def sample_mode_sequence(LL, eta, feats, nf, starts, u, z):
+    """Blocked draw of one sequence's mode sequence z_{1:T} (Fox et al. 2014, Sec. 4.2).
+
+    Backward messages ``m_{t}(z_t) = p(y_{t+1:T} | z_t)`` (scaled), then forward sampling
+    ``z_t ~ pi_{z_{t-1}} * p(y_t | z_t) * m_t``. Writes feature ids into ``z``.
+    """
+    T = LL.shape[1]
+    P = np.empty((nf, nf))
+    _transition(eta, feats, nf, P)
+    lik = np.empty((T, nf))
+    for t in range(T):
+        c = -np.inf
+        for a in range(nf):
+            v = LL[feats[a], t]
+            lik[t, a] = v
+            if v > c:
+                c = v
+        for a in range(nf):
+            lik[t, a] = math.exp(lik[t, a] - c)
+    is_start = np.zeros(T + 1, np.bool_)
+    for i in range(starts.shape[0]):
+        is_start[starts[i]] = True
+    is_start[T] = True
+    beta = np.empty((T, nf))
+    for a in range(nf):
+        beta[T - 1, a] = 1.0
+    for t in range(T - 2, -1, -1):
+        if is_start[t + 1]:
+            for a in range(nf):
+                beta[t, a] = 1.0
+            continue
+        s_all = 0.0
+        for a in range(nf):
+            s = 0.0
+            for b in range(nf):
+                s += P[a, b] * lik[t + 1, b] * beta[t + 1, b]
+            beta[t, a] = s
+            s_all += s
+        if s_all > 0.0:
+            for a in range(nf):
+                beta[t, a] /= s_all
+    p = np.empty(nf)
+    prev = 0
+    for t in range(T):
+        tot = 0.0
+        for a in range(nf):
+            w = lik[t, a] * beta[t, a]
+            if not is_start[t]:
+                w *= P[prev, a]
+            p[a] = w
+            tot += w
+        target = u[t] * tot
+        acc = 0.0
+        pick = nf - 1
+        for a in range(nf):
+            acc += p[a]
+            if target < acc:
+                pick = a
+                break
+        prev = pick
+        z[t] = feats[pick]
+
+
+@nb.njit(**_JIT)
+def scatter_statistics(Zxy, z, n_slots, S, n):
+    """Per-mode sufficient statistics ``S[k] = sum_{t: z_t = k} [x_t; y_t][x_t; y_t]^T`` and counts."""
+    T, q = Zxy.shape
+    for k in range(n_slots):
+        n[k] = 0
+        for i in range(q):
+            for j in range(q):
+                S[k, i, j] = 0.0
+    for t in range(T):
+        k = z[t]
+        if k < 0:
+            continue
+        n[k] += 1
+        for i in range(q):
+            v = Zxy[t, i]
+            for j in range(i, q):
+                S[k, i, j] += v * Zxy[t, j]
+    for k in range(n_slots):
+        for i in range(q):
+            for j in range(i + 1, q):
+                S[k, j, i] = S[k, i, j]
+
+
+@nb.njit(**_JIT)
+def transition_counts(z, starts, n_slots, out):
+    """``out[j, k]`` = number of j -> k transitions within chunks."""
+    T = z.shape[0]
+    for i in range(n_slots):
+        for j in range(n_slots):
+            out[i, j] = 0
+    ci = 0
+    ns = starts.shape[0]
+    for t in range(T):
+        if ci < ns and starts[ci] == t:
+            ci += 1
+            continue
+        out[z[t - 1], z[t]] += 1
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def gaussian_log_likelihoods(W, Zxy, logdet, d, rows, out):
+    """``out[r, t] = log N(y_t; A_k x_t, Sigma_k)`` for the modes ``k = rows[r]``.
+
+    ``W[k] = L_k^{-1} [-A_k, I]`` (d x (m + d)) whitens the residual, ``L_k L_k^T = Sigma_k``.
+    """
+    T, q = Zxy.shape
+    c0 = -0.5 * d * math.log(2.0 * math.pi)
+    for ri in range(rows.shape[0]):
+        k = rows[ri]
+        base = c0 - 0.5 * logdet[k]
+        for t in range(T):
+            acc = 0.0
+            for i in range(d):
+                s = 0.0
+                for j in range(q):
+                    s += W[k, i, j] * Zxy[t, j]
+                acc += s * s
+            out[ri, t] = base - 0.5 * acc
+
+
+# -- MNIW draws and densities for single modes (the birth / death proposals) -------------------
+
+@nb.njit(**_JIT)
+def mniw_posterior_one(Sfull, n, M, K, nu0, S0, Mn, Sxx, Sn):
+    """Single-mode MNIW posterior (see :mod:`lfd_segmentation.mniw`); returns nu_n."""
+    d, m = M.shape
+    MK = M @ K
+    for i in range(m):
+        for j in range(m):
+            Sxx[i, j] = Sfull[i, j] + K[i, j]
+    Syx = np.empty((d, m))
+    for i in range(d):
+        for j in range(m):
+            Syx[i, j] = Sfull[m + i, j] + MK[i, j]
+    Syy = np.empty((d, d))
+    MKM = MK @ M.T
+    for i in range(d):
+        for j in range(d):
+            Syy[i, j] = Sfull[m + i, m + j] + MKM[i, j]
+    Mt = np.linalg.solve(Sxx, np.ascontiguousarray(Syx.T))
+    for i in range(d):
+        for j in range(m):
+            Mn[i, j] = Mt[j, i]
+    R = Syy - Mn @ Syx.T
+    for i in range(d):
+        for j in range(d):
+            Sn[i, j] = S0[i, j] + 0.5 * (R[i, j] + R[j, i])
+    return nu0 + n
+
+
+@nb.njit(**_JIT)
+def mniw_sample_one(Mn, Sxx, nu, Sn, chi2, zB, zA, A, Sigma):
+    """(A, Sigma) ~ MNIW: Bartlett draw of Sigma^{-1} ~ W(nu, Sn^{-1}) from the given chi-square
+    (dof nu - i) and normal variates, then A = Mn + chol(Sigma) zA chol(Sxx^{-1})^T."""
+    d, m = Mn.shape
+    C = np.linalg.cholesky(np.linalg.inv(Sn))
+    B = np.zeros((d, d))
+    c = 0
+    for i in range(d):
+        B[i, i] = math.sqrt(chi2[i])
+        for j in range(i):
+            B[i, j] = zB[c]
+            c += 1
+    CBi = np.linalg.inv(C @ B)
+    S = CBi.T @ CBi
+    for i in range(d):
+        for j in range(d):
+            Sigma[i, j] = 0.5 * (S[i, j] + S[j, i])
+    Ls = np.linalg.cholesky(Sigma)
+    Lx = np.linalg.cholesky(np.linalg.inv(Sxx))
+    Anew = Mn + Ls @ zA @ Lx.T
+    for i in range(d):
+        for j in range(m):
+            A[i, j] = Anew[i, j]
+
+
+@nb.njit(**_JIT)
+def _logdet_pd(X):
+    L = np.linalg.cholesky(X)
+    s = 0.0
+    for i in range(X.shape[0]):
+        s += math.log(L[i, i])
+    return 2.0 * s
+
+
+@nb.njit(**_JIT)
+def mniw_log_density_one(A, Sigma, Mn, Sxx, nu, Sn):
+    """log MNIW(A, Sigma; Mn, Sxx^{-1}, nu, Sn)."""
+    d, m = Mn.shape
+    ld_S = _logdet_pd(Sn)
+    ld_Sig = _logdet_pd(Sigma)
+    ld_Sxx = _logdet_pd(Sxx)
+    Si = np.linalg.inv(Sigma)
+    tr = 0.0
+    SnSi = Sn @ Si
+    for i in range(d):
+        tr += SnSi[i, i]
+    mg = 0.25 * d * (d - 1) * math.log(math.pi)
+    for j in range(d):
+        mg += math.lgamma(0.5 * nu - 0.5 * j)
+    log_iw = 0.5 * nu * ld_S - 0.5 * nu * d * math.log(2.0) - mg - 0.5 * (nu + d + 1) * ld_Sig - 0.5 * tr
+    D = A - Mn
+    Q = Si @ D @ Sxx @ D.T
+    quad = 0.0
+    for i in range(d):
+        quad += Q[i, i]
+    log_mn = -0.5 * d * m * math.log(2 * math.pi) + 0.5 * d * ld_Sxx - 0.5 * m * ld_Sig - 0.5 * quad
+    return log_iw + log_mn
+
+
+@nb.njit(**_JIT)
+def whitening(A, Sigma, rows, W, logdet):
+    """``W[k] = L_k^{-1} [-A_k, I]``, ``logdet[k] = log|Sigma_k|`` (``L_k L_k^T = Sigma_k``) for k in rows."""
+    d, m = A.shape[1], A.shape[2]
+    for r in range(rows.shape[0]):
+        k = rows[r]
+        L = np.linalg.cholesky(Sigma[k])
+        Li = np.linalg.inv(L)
+        ld = 0.0
+        for i in range(d):
+            ld += 2.0 * math.log(L[i, i])
+        logdet[k] = ld
+        for i in range(d):
+            for j in range(m):
+                s = 0.0
+                for l in range(i + 1):
+                    s += Li[i, l] * A[k, l, j]
+                W[k, i, j] = -s
+            for j in range(d):
+                W[k, i, m + j] = Li[i, j] if j <= i else 0.0
+
+
+@nb.njit(**_JIT)
+def local_transition_counts(z, starts, feats, n_slots):
+    """Transition counts between the sequence's own features (in the order of ``feats``)."""
+    nf = feats.shape[0]
+    pos = np.full(n_slots, -1, np.int64)
+    for a in range(nf):
+        pos[feats[a]] = a
+    out = np.zeros((nf, nf))
+    ci = 0
+    ns = starts.shape[0]
+    for t in range(z.shape[0]):
+        if ci < ns and starts[ci] == t:
+            ci += 1
+            continue
+        out[pos[z[t - 1]], pos[z[t]]] += 1.0
+    return out

@@ -1,0 +1,211 @@
+"""``segmentation_node``: the BP-AR-HMM as a ROS 2 service and action (thesis Ch. 4.4.2, 5.3.1).
+
+- service ``/lfd/segment`` (lfd_msgs/srv/SegmentDemonstrations): inline demonstrations and/or bag paths in,
+  a SegmentationResult out (``ros2 service call``);
+- action ``/lfd/segment`` (lfd_msgs/action/Segment): the same, with progress feedback every few
+  sweeps (chain, iteration, log likelihood, number of modes) and cancel honoured within a second;
+- topic ``/lfd/segmentation/progress`` (lfd_msgs/msg/Progress) while any segmentation runs.
+
+One segmentation at a time: a second request while busy is rejected (service: ``success=False``
+with the reason; action: the goal is rejected and the reason logged). Request fields equal to 0
+(chains, iterations) or -1 (seed) take the node's parameters.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import rclpy
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from lfd_msgs.action import Segment
+from lfd_msgs.msg import Progress
+from lfd_msgs.srv import SegmentDemonstrations
+
+from lfd_data import DataError
+from lfd_segmentation.config import SegmentationConfig
+from lfd_segmentation.core import SegmentationProgress, segment_demonstrations
+from lfd_segmentation.sampler import SegmentationCancelled
+
+_DEFAULTS = SegmentationConfig()
+_PARAMS = {
+    "chains": _DEFAULTS.chains, "iterations": _DEFAULTS.iterations, "jobs": _DEFAULTS.jobs, "seed": _DEFAULTS.seed,
+    "ar_order": _DEFAULTS.ar_order, "affine": _DEFAULTS.affine, "nu_offset": _DEFAULTS.nu_offset,
+    "sigma_scale": _DEFAULTS.sigma_scale, "k_precision": _DEFAULTS.k_precision, "ibp_mass": _DEFAULTS.ibp_mass,
+    "transition_gamma": _DEFAULTS.transition_gamma, "sticky_kappa": _DEFAULTS.sticky_kappa,
+    "resample_hyperparameters": _DEFAULTS.resample_hyperparameters, "smoothing_radius": _DEFAULTS.smoothing_radius,
+    "min_diff_std": _DEFAULTS.min_diff_std, "progress_every": _DEFAULTS.progress_every,
+}
+
+
+class SegmentationNode(Node):
+    def __init__(self) -> None:
+        super().__init__("segmentation_node")
+        for name, value in _PARAMS.items():
+            self.declare_parameter(name, value)
+        self._busy = threading.Lock()
+        self._group = ReentrantCallbackGroup()
+        self._progress_pub = self.create_publisher(Progress, "/lfd/segmentation/progress", 10)
+        self._srv = self.create_service(SegmentDemonstrations, "/lfd/segment", self._on_service,
+                                        callback_group=self._group)
+        self._action = ActionServer(self, Segment, "/lfd/segment", execute_callback=self._on_execute,
+                                    goal_callback=self._on_goal, cancel_callback=self._on_cancel,
+                                    callback_group=self._group)
+        self._cancel = threading.Event()
+        self._goal_lock_held = False
+        self.get_logger().info("segmentation_node ready: service and action /lfd/segment")
+
+    # -- configuration -----------------------------------------------------------------------------
+    def _config(self, request) -> SegmentationConfig:
+        p = {n: self.get_parameter(n).value for n in _PARAMS}
+        cfg = SegmentationConfig(
+            chains=int(request.chains or p["chains"]), iterations=int(request.iterations or p["iterations"]),
+            seed=int(p["seed"] if request.seed == -1 else request.seed), jobs=int(p["jobs"]),
+            ar_order=int(p["ar_order"]), affine=bool(p["affine"]), nu_offset=float(p["nu_offset"]),
+            sigma_scale=float(p["sigma_scale"]), k_precision=float(p["k_precision"]), ibp_mass=float(p["ibp_mass"]),
+            transition_gamma=float(p["transition_gamma"]), sticky_kappa=float(p["sticky_kappa"]),
+            resample_hyperparameters=bool(p["resample_hyperparameters"]),
+            smoothing_radius=int(p["smoothing_radius"]), min_diff_std=float(p["min_diff_std"]),
+            progress_every=max(1, int(p["progress_every"])))
+        return cfg.check()
+
+    def _demos(self, request):
+        from lfd_data.conversions import demonstration_from_msg
+        demos = []
+        for i, m in enumerate(request.demonstrations):
+            try:
+                demos.append(demonstration_from_msg(m))
+            except DataError:
+                raise
+            except Exception as exc:  # malformed message contents
+                raise DataError(f"inline demonstration {i} ({m.demo_id!r}) is malformed: {exc}") from exc
+        if request.bag_paths:
+            from lfd_data.bags import load_demonstrations
+            demos.extend(load_demonstrations(list(request.bag_paths)))
+        if not demos:
+            raise DataError("no demonstrations given (neither inline demonstrations nor bag paths)")
+        return demos
+
+    # -- the work ----------------------------------------------------------------------------------
+    def _segment(self, request, feedback=None):
+        """Run a segmentation; returns (success, message, SegmentationResult msg or None)."""
+        from lfd_data.conversions import segmentation_to_msg
+        from lfd_segmentation.library import SkillLibrary
+        last = [0.0]
+
+        def progress(p: SegmentationProgress) -> None:
+            now = time.monotonic()
+            if now - last[0] < 0.1 and p.fraction < 1.0:
+                return
+            last[0] = now
+            msg = Progress(task="segment", stage="sampling", chain=int(p.chain), iteration=int(p.iteration),
+                           total_iterations=int(p.total_iterations), log_likelihood=float(p.log_likelihood),
+                           num_motion_categories=int(p.num_modes), fraction=float(p.fraction),
+                           message=f"chain {p.chain + 1}/{p.total_chains}, sweep {p.iteration}/{p.total_iterations}")
+            msg.header.stamp = self.get_clock().now().to_msg()
+            self._progress_pub.publish(msg)
+            if feedback is not None:
+                feedback(msg)
+
+        try:
+            cfg = self._config(request)
+            demos = self._demos(request)
+            library = SkillLibrary.load(request.library_path) if request.library_path else None
+            t0 = time.monotonic()
+            seg = segment_demonstrations(demos, cfg, library=library, progress=progress, cancel=self._cancel)
+            if request.save_library_path:
+                try:
+                    SkillLibrary.from_segmentation(seg).save(request.save_library_path)
+                except OSError as exc:
+                    raise DataError(f"cannot write skill library {request.save_library_path}: {exc}") from exc
+            dt = time.monotonic() - t0
+            done = Progress(task="segment", stage="done", fraction=1.0, num_motion_categories=seg.num_motion_categories,
+                            log_likelihood=float(seg.log_likelihood), message=f"done in {dt:.1f} s")
+            done.header.stamp = self.get_clock().now().to_msg()
+            self._progress_pub.publish(done)
+            msg = (f"segmented {len(demos)} demonstration(s): {seg.num_motion_categories} motion categories, "
+                   f"{len(seg.segments())} segments, log likelihood {seg.log_likelihood:.2f}, seed {seg.seed}, "
+                   f"{cfg.chains} chains x {cfg.iterations} sweeps in {dt:.1f} s")
+            self.get_logger().info(msg)
+            return True, msg, segmentation_to_msg(seg)
+        except SegmentationCancelled:
+            return False, "segmentation cancelled", None
+        except DataError as exc:
+            self.get_logger().warning(f"segmentation refused: {exc}")
+            return False, str(exc), None
+        except Exception as exc:  # never let the node die on a request
+            self.get_logger().error(f"segmentation failed: {exc!r}")
+            return False, f"segmentation failed: {exc!r}", None
+
+    # -- service -----------------------------------------------------------------------------------
+    def _on_service(self, request, response):
+        if not self._busy.acquire(blocking=False):
+            response.success = False
+            response.message = "busy: a segmentation is already running; try again when it has finished"
+            return response
+        try:
+            self._cancel.clear()
+            ok, message, result = self._segment(request)
+        finally:
+            self._busy.release()
+        response.success = ok
+        response.message = message
+        if result is not None:
+            response.result = result
+        return response
+
+    # -- action ------------------------------------------------------------------------------------
+    def _on_goal(self, goal_request):
+        if not self._busy.acquire(blocking=False):
+            self.get_logger().warning("segment goal rejected: busy, a segmentation is already running")
+            return GoalResponse.REJECT
+        self._goal_lock_held = True
+        self._cancel.clear()
+        return GoalResponse.ACCEPT
+
+    def _on_cancel(self, goal_handle):
+        self._cancel.set()
+        return CancelResponse.ACCEPT
+
+    def _on_execute(self, goal_handle):
+        try:
+            def feedback(msg):
+                goal_handle.publish_feedback(Segment.Feedback(progress=msg))
+            ok, message, result = self._segment(goal_handle.request, feedback=feedback)
+        finally:
+            self._goal_lock_held = False
+            self._busy.release()
+        out = Segment.Result(success=ok, message=message)
+        if result is not None:
+            out.result = result
+        if goal_handle.is_cancel_requested or (not ok and message == "segmentation cancelled"):
+            goal_handle.canceled()
+        elif ok:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return out
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = SegmentationNode()
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node._cancel.set()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
