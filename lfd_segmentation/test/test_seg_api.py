@@ -1,0 +1,162 @@
+"""segment_demonstrations (per arm, forced breaks, labels unique across arms), bad input, progress and
+cancel, smooth robot-like data, and the `lfd segment` command line."""
+import json
+import subprocess
+import sys
+import threading
+
+import numpy as np
+import pytest
+
+from lfd_data import ARM_LEFT, ARM_RIGHT, DataError, Segmentation
+from lfd_segmentation import SegmentationCancelled, SegmentationConfig, SkillLibrary, fit, segment_demonstrations
+from lfd_segmentation.synthetic import generate_bp_ar_hmm, smooth_pick_and_place
+from seg_helpers import demo_from_arm_states, pick_and_place_demos
+
+FAST = SegmentationConfig(chains=1, iterations=60, seed=1, jobs=1)
+
+
+def _two_arm_demo(demo_id, seed):
+    """Left arm does a pick-and-place (steps 0..~250), then the right arm takes over for ~100 steps."""
+    Y, lab = smooth_pick_and_place(seed=seed, steps_per_skill=(45, 55))
+    T1 = len(Y)
+    Yr, _ = smooth_pick_and_place(seed=100 + seed, steps_per_skill=(45, 55), n_skills=2)
+    T = T1 + len(Yr)
+    left = np.vstack([Y, np.tile(Y[-1], (len(Yr), 1))])
+    right = np.vstack([np.tile(Yr[0], (T1, 1)), Yr])
+    right[:, 1] -= 0.5
+    active = np.r_[np.zeros(T1, int), np.ones(len(Yr), int)]
+    return demo_from_arm_states(demo_id, left, right, active), T1
+
+
+def test_per_arm_segmentation_with_forced_breaks_and_unique_labels():
+    demos, switches = zip(*[_two_arm_demo(f"d{i}", i) for i in range(3)])
+    seg = segment_demonstrations(list(demos), FAST)
+    assert {(d.demo_id, d.arm) for d in seg.demos} == {(f"d{i}", a) for i in range(3) for a in (ARM_LEFT, ARM_RIGHT)}
+    seg.check_matches(list(demos))
+    left = {l for d in seg.demos if d.arm == ARM_LEFT for l in d.labels if l >= 0}
+    right = {l for d in seg.demos if d.arm == ARM_RIGHT for l in d.labels if l >= 0}
+    assert left and right and not (left & right)
+    assert min(right) > max(left)
+    for d, T1 in zip(demos, switches):
+        ld, rd = seg.for_demo(d.demo_id, ARM_LEFT), seg.for_demo(d.demo_id, ARM_RIGHT)
+        assert np.all(ld.labels[T1:] == -1) and np.all(ld.labels[:T1] >= 0)
+        assert np.all(rd.labels[:T1] == -1) and np.all(rd.labels[T1:] >= 0)
+        assert all(s.end < T1 for s in ld.segments) and all(s.start >= T1 for s in rd.segments)
+        assert rd.segments[0].start == T1          # the break at the arm switch
+    m = seg.model
+    assert [a["arm"] for a in m["arms"]] == ["left", "right"]
+    assert len(seg.chains) == 2
+    json.dumps(seg.to_json_dict())                 # JSON-able, model included
+    lib = SkillLibrary.from_segmentation(seg)
+    assert set(lib.arms) == {ARM_LEFT, ARM_RIGHT}
+
+
+def test_smooth_pick_and_place_gives_few_long_segments_with_breaks_at_the_gripper_actions():
+    """Thesis-like smooth robot data (7-D pose + gripper, min-jerk reaches): no spray of tiny segments;
+    the boundaries the model finds sit where the gripper closes and opens, with the same labels
+    across demonstrations."""
+    demos, truth = pick_and_place_demos(4)
+    seg = segment_demonstrations(demos, SegmentationConfig(chains=2, iterations=200, seed=0, jobs=1))
+    grasp_labels = set()
+    for d, t in zip(demos, truth):
+        dl = seg.for_demo(d.demo_id, ARM_LEFT)
+        assert 3 <= len(dl.segments) <= 8
+        assert min(s.length for s in dl.segments) >= 5
+        g = d.left_gripper
+        change = np.flatnonzero(np.abs(np.diff(g)) > 1e-6)
+        close_end = change[change < len(g) // 2].max() + 1
+        bounds = [s.start for s in dl.segments[1:]]
+        assert min(abs(b - close_end) for b in bounds) <= 3
+        grasp_labels.add(int(dl.labels[close_end - 3]))
+    assert len(grasp_labels) == 1   # the grasp is one motion category in every demonstration
+
+
+@pytest.mark.parametrize("bad, match", [
+    ("nan", "NaN"), ("short", "steps"), ("dims", "dimensions"),
+])
+def test_bad_arrays_are_refused_naming_the_sequence(bad, match):
+    seqs, _, _ = generate_bp_ar_hmm(seed=0, T=50, d=2, features=[[0], [1]])
+    if bad == "nan":
+        seqs[1][10, 0] = np.nan
+    elif bad == "short":
+        seqs[1] = seqs[1][:3]
+    else:
+        seqs[1] = np.hstack([seqs[1], seqs[1]])
+    with pytest.raises(DataError, match=match) as e:
+        fit(seqs, FAST, names=["first", "second"])
+    assert "second" in str(e.value)
+
+
+def test_bad_demonstration_is_refused_naming_it():
+    demos, _ = pick_and_place_demos(2)
+    demos[1].left_pose[5, 0] = np.inf
+    with pytest.raises(DataError, match="demo1"):
+        segment_demonstrations(demos, FAST)
+    with pytest.raises(DataError):
+        segment_demonstrations([], FAST)
+
+
+def test_progress_reports_and_cancel_within_a_second():
+    seqs, _, _ = generate_bp_ar_hmm(seed=0, T=200, d=2)
+    seen = []
+    fit(seqs, SegmentationConfig(chains=2, iterations=20, seed=0, jobs=1, progress_every=5), progress=seen.append)
+    assert [(p.chain, p.iteration) for p in seen] == [(c, i) for c in range(2) for i in (5, 10, 15, 20)]
+    assert seen[-1].fraction == pytest.approx(1.0) and all(p.num_modes > 0 for p in seen)
+    for jobs in (1, 2):
+        cancel = threading.Event()
+        timer = threading.Timer(1.5 if jobs == 2 else 0.3, cancel.set)
+        timer.start()
+        import time
+        t0 = time.time()
+        with pytest.raises(SegmentationCancelled):
+            fit(seqs, SegmentationConfig(chains=2, iterations=100000, seed=0, jobs=jobs), cancel=cancel)
+        assert time.time() - t0 - (1.5 if jobs == 2 else 0.3) < 1.0
+        timer.cancel()
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "lfd_executive.cli", "segment", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_command_line_on_npz_with_plot_and_library(tmp_path):
+    seqs, truth, (A, _) = generate_bp_ar_hmm(seed=1, T=200, d=2, features=[[0, 1], [1, 2], [0, 2]])
+    npz = tmp_path / "demos.npz"
+    np.savez(npz, b=seqs[1], a=seqs[0], c=seqs[2])
+    out, fig, lib = tmp_path / "res.json", tmp_path / "fig.png", tmp_path / "lib.json"
+    r = _cli(str(npz), "--out", str(out), "--chains", "2", "--iterations", "80", "--seed", "5", "--jobs", "1",
+             "--plot", str(fig), "--save-library", str(lib))
+    assert r.returncode == 0, r.stderr
+    assert "%" in r.stderr     # the progress bar
+    data = json.loads(out.read_text())
+    assert [d["name"] for d in data["demos"]] == ["a", "b", "c"]
+    assert {"demos", "num_modes", "log_likelihood", "seed", "chains"} <= set(data)
+    assert data["seed"] == 5 and len(data["chains"]) == 2 and all("seed" in c and "log_likelihood" in c for c in data["chains"])
+    d0 = data["demos"][0]
+    assert len(d0["labels"]) == 200 and d0["segments"][0]["start"] == 0 and d0["segments"][-1]["end"] == 199
+    seg = Segmentation.from_json_dict(data)
+    from lfd_segmentation import hamming_distance
+    assert hamming_distance(truth, [d.labels for d in seg.demos]) <= 0.10
+    assert fig.stat().st_size > 10000
+    assert SkillLibrary.load(str(lib)).arm_entry(ARM_LEFT) is not None
+    # recognition with the saved library from the command line
+    np.savez(tmp_path / "new.npz", x=seqs[0])
+    r = _cli(str(tmp_path / "new.npz"), "--out", str(tmp_path / "r2.json"), "--chains", "1", "--iterations", "60",
+             "--jobs", "1", "--library", str(lib), "--quiet")
+    assert r.returncode == 0, r.stderr
+    again = json.loads((tmp_path / "r2.json").read_text())
+    first_labels = np.array(data["demos"][0]["labels"])
+    assert np.mean(np.array(again["demos"][0]["labels"]) == first_labels) >= 0.9
+
+
+def test_command_line_errors_are_clear(tmp_path):
+    npz = tmp_path / "bad.npz"
+    np.savez(npz, good=np.random.default_rng(0).standard_normal((50, 3)), broken=np.full((50, 3), np.nan))
+    r = _cli(str(npz), "--out", str(tmp_path / "o.json"), "--iterations", "5", "--chains", "1")
+    assert r.returncode == 2 and "broken" in r.stderr and "NaN" in r.stderr and "Traceback" not in r.stderr
+    r = _cli(str(tmp_path / "missing"), "--out", str(tmp_path / "o.json"))
+    assert r.returncode == 2 and "missing" in r.stderr and "Traceback" not in r.stderr
+    (tmp_path / "junk.npz").write_text("not a zip")
+    r = _cli(str(tmp_path / "junk.npz"), "--out", str(tmp_path / "o.json"))
+    assert r.returncode == 2 and "junk.npz" in r.stderr and "Traceback" not in r.stderr
