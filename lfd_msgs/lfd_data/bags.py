@@ -637,7 +637,8 @@ def load_demonstrations(paths: Iterable[str | os.PathLike]) -> list[Demonstratio
     for p in paths:
         p = pathlib.Path(p)
         if p.is_dir() and not (p / "metadata.yaml").exists():
-            subs = sorted(x for x in p.iterdir() if (x / "metadata.yaml").is_file())
+            # hidden folders are no bags (e.g. the temporary ones finalize_bag/rebuild_metadata use)
+            subs = sorted(x for x in p.iterdir() if not x.name.startswith(".") and (x / "metadata.yaml").is_file())
             if not subs:
                 raise DataError(f"{p} holds no bag folders")
             for s in subs:

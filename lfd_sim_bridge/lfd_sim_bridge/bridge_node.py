@@ -32,7 +32,11 @@ Services ``/lfd/stop`` (std_srvs/Trigger: hold at once, ends any trajectory or t
 
 Parameters: ``scene`` (built-in name or YAML path), ``physics_hz`` (240), ``joint_state_hz``
 (50), ``fiducial_hz`` (5), ``gui`` (false), ``seed`` (0; the teacher's default seed),
-``real_time_factor`` (0 = as fast as possible, 1 = real time), ``fiducial_noise`` (true).
+``real_time_factor`` (0 = as fast as possible, 1 = real time), ``fiducial_noise`` (true),
+``fiducial_max_reprojection_error`` (0.3 px: detections whose mean corner reprojection error is
+larger are dropped. A marker partly hidden by the arm can still be decoded with mislocated
+corners, and its pose is then off by centimetres; in the whiteboard demonstrations such
+detections had 0.16-1.8 px while every good one had <= 0.17 px at the scenes' 640x480 camera).
 """
 from __future__ import annotations
 
@@ -103,6 +107,7 @@ class SimBridgeNode(Node):
         self.seed = int(self.declare_parameter("seed", 0).value)
         self.real_time_factor = float(self.declare_parameter("real_time_factor", 0.0).value)
         self.fiducial_noise = bool(self.declare_parameter("fiducial_noise", True).value)
+        self.max_reprojection_error = float(self.declare_parameter("fiducial_max_reprojection_error", 0.3).value)
         for name, v in (("physics_hz", self.physics_hz), ("joint_state_hz", self.joint_state_hz), ("fiducial_hz", self.fiducial_hz)):
             if not v > 0:
                 raise DataError(f"parameter {name} must be positive, got {v}")
@@ -216,7 +221,8 @@ class SimBridgeNode(Node):
             if self._detector is None or not np.array_equal(self._detector.K, K):
                 from lfd_sim_bridge.fiducials import FiducialDetector
 
-                self._detector = FiducialDetector.for_scene(self.sim.scene, K)
+                self._detector = FiducialDetector.for_scene(self.sim.scene, K,
+                                                            max_reprojection_error=self.max_reprojection_error)
             seen = [(d.object_id, d.marker_id, d.pose, d.reprojection_error) for d in self._detector.detect(rgb, cam)]
         except (ValueError, RuntimeError, ImportError) as exc:  # a failed render must not stop the physics
             self.get_logger().error(f"fiducial detection failed: {exc}", throttle_duration_sec=5.0)

@@ -14,7 +14,11 @@ command stops with an error). ``--configurations`` is a configurations YAML file
 jittered by up to +-4 cm / +-15 degrees per object (seeded by ``--seed``). The teacher's seed for
 demonstration k (counting from 0) is ``seed + k``.
 
-This is the command that regenerates the shipped bags (``bags/regenerate.sh``).
+This is the command that regenerates the shipped bags (``bags/regenerate.sh``). With
+``--attach`` it drives a graph that is already running (e.g. during replay), and with
+``--correction`` it records one demonstration of the rest of the task from the robot's current
+state (no reset; the teacher's ``from_current_state``; ``is_correction`` set): an interactive
+correction (thesis Ch. 5.3.3).
 By default the graph runs in a private ROS domain (random id, localhost only) so that it never
 talks to another running robot graph; ``--domain-id`` picks one.
 """
@@ -32,7 +36,7 @@ TASKS = ("pick_and_place", "whiteboard")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", required=True, choices=TASKS)
-    parser.add_argument("--configurations", required=True,
+    parser.add_argument("--configurations", default="",
                         help="a configurations YAML file, or a number N of jittered default configurations")
     parser.add_argument("--out", required=True, type=pathlib.Path, help="folder for the bags")
     parser.add_argument("--variant", default="", help="teacher variant (pick_and_place: fast; whiteboard: over_head)")
@@ -50,6 +54,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="rate of the raw /joint_states kept in the bag (the demonstration uses all)")
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of the graph (default: a private one)")
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds allowed per teacher run")
+    parser.add_argument("--attach", action="store_true",
+                        help="use the sim_bridge_node and demo_recorder_node already running in this ROS domain")
+    parser.add_argument("--correction", action="store_true",
+                        help="one demonstration of the rest of the task from where the robot is now (thesis Ch. 5.3.3): "
+                             "no scene reset, teacher from_current_state, recorded as a correction (usually with --attach)")
 
 
 def jittered_configurations(scene, n: int, seed: int) -> list[dict]:
@@ -101,9 +110,14 @@ def run(args: argparse.Namespace) -> int:
     from lfd_sim_bridge.scene import load_configurations, load_scene
 
     scene_name = args.scene or args.task
+    if not args.configurations and not args.correction:
+        print("lfd record: --configurations is required (unless --correction)", file=sys.stderr)
+        return 2
     try:
         scene = load_scene(scene_name)
-        if pathlib.Path(args.configurations).suffix in (".yaml", ".yml") or not args.configurations.isdigit():
+        if args.correction:
+            configs = [None]
+        elif pathlib.Path(args.configurations).suffix in (".yaml", ".yml") or not args.configurations.isdigit():
             cfg_scene, configs = load_configurations(args.configurations)
             if not args.scene:
                 scene_name, scene = cfg_scene, load_scene(cfg_scene)
@@ -124,15 +138,22 @@ def run(args: argparse.Namespace) -> int:
         for _ in range(max(1, args.repeat)):
             plan.append((f"{prefix}_{index:02d}", k, configs[k - 1]))
             index += 1
+    if args.correction:
+        plan = plan[:1]
     args.out.mkdir(parents=True, exist_ok=True)
     clash = [d for d, _, _ in plan if (args.out / d).exists()]
     if clash:
         print(f"lfd record: bags {clash} exist already in {args.out}; lfd never overwrites recorded data", file=sys.stderr)
         return 2
 
-    domain = args.domain_id if args.domain_id is not None else random.SystemRandom().randrange(1, 102)
+    if args.domain_id is not None:
+        domain = args.domain_id
+    elif args.attach:
+        domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    else:
+        domain = random.SystemRandom().randrange(1, 102)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
-    if args.domain_id is None:
+    if args.domain_id is None and not args.attach:
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE") if k in env})
     import tempfile
@@ -157,11 +178,12 @@ def run(args: argparse.Namespace) -> int:
     from lfd_data.conversions import pose_to_msg
 
     print(f"lfd record: {len(plan)} demonstrations of {args.task!r} into {args.out} (ROS_DOMAIN_ID {domain}, seed {args.seed})")
-    start("sim_bridge_node", {"scene": scene_name, "seed": str(args.seed), "real_time_factor": repr(float(args.real_time_factor)),
-                              "fiducial_noise": not args.ground_truth_fiducials})
-    start("demo_recorder_node", {"bag_dir": str(args.out.resolve()), "required_objects": required,
-                                 "raw_joint_state_hz": repr(float(args.raw_joint_state_hz)),
-                                 "max_sighting_age": "0.5"})   # sightings from before the reset do not count
+    if not args.attach:
+        start("sim_bridge_node", {"scene": scene_name, "seed": str(args.seed), "real_time_factor": repr(float(args.real_time_factor)),
+                                  "fiducial_noise": not args.ground_truth_fiducials})
+        start("demo_recorder_node", {"bag_dir": str(args.out.resolve()), "required_objects": required,
+                                     "raw_joint_state_hz": repr(float(args.raw_joint_state_hz)),
+                                     "max_sighting_age": "0.5"})   # sightings from before the reset do not count
     rclpy.init(domain_id=domain)
     node = rclpy.create_node("lfd_record")
     code = 0
@@ -172,15 +194,16 @@ def run(args: argparse.Namespace) -> int:
         stop_rec = node.create_client(StopRecording, "/lfd/stop_recording")
         for i, (demo_id, k, config) in enumerate(plan):
             t_wall = time.monotonic()
-            configured = scene.with_object_poses(config)
-            objs = [SceneObject(object_id=oid, pose=pose_to_msg(configured.object(oid).pose)) for oid in config]
-            r = _call(node, reset, ResetScene.Request(scene="", objects=objs), 60)
-            if not r.success:
-                raise RuntimeError(f"{demo_id}: reset failed: {r.message}")
+            if config is not None:
+                configured = scene.with_object_poses(config)
+                objs = [SceneObject(object_id=oid, pose=pose_to_msg(configured.object(oid).pose)) for oid in config]
+                r = _call(node, reset, ResetScene.Request(scene="", objects=objs), 60)
+                if not r.success:
+                    raise RuntimeError(f"{demo_id}: reset failed: {r.message}")
+                time.sleep(1.0)  # objects settle; fiducials of the new configuration arrive
             req = StartRecording.Request(task_name=args.task, demo_id=demo_id, bag_path=str((args.out / demo_id).resolve()),
-                                         required_objects=required, active_arm=0)
+                                         required_objects=required, active_arm=0, is_correction=bool(args.correction))
             deadline = time.monotonic() + 120
-            time.sleep(1.0)  # objects settle; fiducials of the new configuration arrive
             while True:
                 r = _call(node, start_rec, req, 30)
                 if r.success or "have not been seen" not in r.message and "no /joint_states" not in r.message:
@@ -191,15 +214,15 @@ def run(args: argparse.Namespace) -> int:
             if not r.success:
                 raise RuntimeError(f"{demo_id}: {r.message}")
             seed = args.seed + args.index_start - 1 + i
-            t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed, seed=seed),
-                      args.timeout)
+            t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed, seed=seed,
+                                                      from_current_state=bool(args.correction)), args.timeout)
             s = _call(node, stop_rec, StopRecording.Request(), 120)
             if not t.success:
                 raise RuntimeError(f"{demo_id}: teacher failed: {t.message} (the partial bag is kept: {s.bag_path})")
             if not s.success:
                 raise RuntimeError(f"{demo_id}: {s.message}")
             size = sum(f.stat().st_size for f in pathlib.Path(s.bag_path).iterdir()) / 1024
-            print(f"  {demo_id}: configuration {k}, variant {args.variant or '-'}, seed {seed}: {s.num_steps} steps, "
+            print(f"  {demo_id}: configuration {k if config is not None else '(current state)'}, variant {args.variant or '-'}, seed {seed}: {s.num_steps} steps, "
                   f"{size:.0f} KiB, {time.monotonic() - t_wall:.0f} s  ({t.message})", flush=True)
     except (RuntimeError, DataError) as exc:
         print(f"lfd record: {exc}  (node logs in {logs})", file=sys.stderr)

@@ -270,3 +270,37 @@ def test_lfd_record_makes_one_bag_per_demonstration_and_never_overwrites(tmp_pat
     assert d.left_pose[-1, 2] > d.left_pose[0, 2] + 0.3          # over_head: the hand ends up high
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "exist already" in again.stderr
+
+
+def test_lfd_record_correction_continues_the_task_from_the_current_state(ros_node, start_node, tmp_path):
+    """An interrupted teacher demonstration, then `lfd record --attach --correction`: the new bag
+    is a correction that starts from where the robot stopped and completes the task."""
+    import subprocess
+
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    from lfd_msgs.srv import RunTeacher
+
+    root = pathlib.Path(__file__).resolve().parents[2]
+    bridge = start_node("lfd_sim_bridge", "sim_bridge_node",
+                        parameters={"scene": "pick_and_place", "real_time_factor": 3.0, "fiducial_noise": False})
+    rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(tmp_path)})
+    bridge.wait_for(ros_node, services=["/lfd/run_teacher", "/lfd/stop"])
+    rec.wait_for(ros_node, services=["/lfd/start_recording"])
+    teach = ros_node.create_client(RunTeacher, "/lfd/run_teacher")
+    fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", variant="fast", seed=1))
+    _wait(ros_node, 1.5)   # <= 4.5 s of the ~9 s demonstration: before the place (grasped or not yet)
+    call_service(ros_node, ros_node.create_client(Trigger, "/lfd/stop"), Trigger.Request(), 10)
+    rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=20)
+    assert not fut.result().success
+    cmd = [str(root / ".venv" / "bin" / "lfd"), "record", "--task", "pick_and_place", "--attach", "--correction",
+           "--out", str(tmp_path / "corr"), "--prefix", "pp_corr", "--domain-id", os.environ["ROS_DOMAIN_ID"]]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stdout + p.stderr
+    d = bags.read_demonstration(tmp_path / "corr" / "pp_corr_01")
+    assert d.is_correction and d.demo_id == "pp_corr_01"
+    red1, green1 = d.object_poses[-1, 0], d.object_poses[-1, 1]
+    assert np.hypot(*(red1[:2] - green1[:2])) < 0.03 and red1[2] > green1[2] + 0.03   # task completed
+    red0 = d.object_poses[0, 0]
+    assert np.hypot(*(red0[:2] - green1[:2])) > 0.05                                   # not placed at the start
