@@ -160,3 +160,18 @@ def test_command_line_errors_are_clear(tmp_path):
     (tmp_path / "junk.npz").write_text("not a zip")
     r = _cli(str(tmp_path / "junk.npz"), "--out", str(tmp_path / "o.json"))
     assert r.returncode == 2 and "junk.npz" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_command_line_on_bags(tmp_path):
+    from lfd_data.bags import write_demonstration_bag
+    demos, _ = pick_and_place_demos(2)
+    for d in demos:
+        write_demonstration_bag(str(tmp_path / "bags" / d.demo_id), d)
+    out, fig = tmp_path / "seg.json", tmp_path / "seg.png"
+    r = _cli(str(tmp_path / "bags"), "--out", str(out), "--chains", "2", "--iterations", "40", "--jobs", "1",
+             "--plot", str(fig))
+    assert r.returncode == 0, r.stderr
+    seg = Segmentation.load(str(out))
+    seg.check_matches(demos)
+    assert [d.demo_id for d in seg.demos] == ["demo0", "demo1"] and all(d.arm == ARM_LEFT for d in seg.demos)
+    assert seg.model["arms"][0]["preprocessing"]["scale"] and fig.stat().st_size > 10000
