@@ -384,7 +384,8 @@ def segment_demonstrations(demos: list[Demonstration], config: SegmentationConfi
     for arm in (ARM_LEFT, ARM_RIGHT):
         members = [(d, *arm_chunks(d, arm)) for d in demos]
         members = [m for m in members if m[1]]
-        if not members:
+        # an arm that is never active for more than r steps in a row (a glitch) is not modelled
+        if not any(len(c) > config.ar_order for m in members for c in m[1]):
             continue
         cfg, frozen, pp, _ = _library_setup(config, library, arm)
         names = [f"demonstration {m[0].demo_id!r} ({ARM_NAMES[arm]} arm)" for m in members]

@@ -175,3 +175,14 @@ def test_command_line_on_bags(tmp_path):
     seg.check_matches(demos)
     assert [d.demo_id for d in seg.demos] == ["demo0", "demo1"] and all(d.arm == ARM_LEFT for d in seg.demos)
     assert seg.model["arms"][0]["preprocessing"]["scale"] and fig.stat().st_size > 10000
+
+
+def test_an_arm_active_for_a_single_step_is_not_modelled_and_does_not_fail():
+    demos, _ = pick_and_place_demos(2)
+    demos[0].active_arm[100] = ARM_RIGHT          # a one-step glitch of the active arm
+    demos[0].arm_switches = None
+    demos[0].__post_init__()
+    seg = segment_demonstrations(demos, FAST)
+    assert all(d.arm == ARM_LEFT for d in seg.demos)
+    left = seg.for_demo("demo0", ARM_LEFT)
+    assert left.labels[100] == -1 and all(s.end < 100 or s.start > 100 for s in left.segments)
