@@ -90,12 +90,30 @@ class JointPlan:
     grippers: np.ndarray     # (N,)
 
 
+GRIP_SQUEEZE = 0.01   # m: how much further than demonstrated a closing gripper is commanded
+
+
+def gripper_commands(grippers: np.ndarray, squeeze: float = GRIP_SQUEEZE) -> np.ndarray:
+    """Gripper targets for a planned gripper opening profile.
+
+    Demonstrations record the measured opening, so a closing skill ends at the width where the
+    fingers met the object; commanding exactly that width leaves no grip force. Like the PR2
+    gripper action (a position plus a maximum effort), wherever the plan is closing the gripper
+    (below its starting opening) the target is ``squeeze`` further closed than planned.
+    """
+    g = np.asarray(grippers, float).copy()
+    closing = g < g[0] - 0.5 * squeeze
+    g[closing] = np.maximum(0.0, g[closing] - squeeze)
+    return g
+
+
 def joint_plan(kinematics, arm: int, plan, q_seed: np.ndarray) -> JointPlan:
     """Cartesian plan -> smooth joint trajectory (thesis 4.4.4: IK, then spline timing).
 
     IK is solved point by point, each seeded with the previous solution (no branch flips);
     velocities are finite differences of the IK solution on the plan's time grid, zero at the
-    ends, so the robot's spline interpolation through the points is smooth.
+    ends, so the robot's spline interpolation through the points is smooth. Gripper targets come
+    from :func:`gripper_commands`.
     """
     ik = kinematics.ik_trajectory(arm, plan.poses, q_seed)
     if not ik.all_ok:
@@ -105,7 +123,7 @@ def joint_plan(kinematics, arm: int, plan, q_seed: np.ndarray) -> JointPlan:
     times = np.asarray(plan.times, float) - float(plan.times[0])
     velocities = np.gradient(ik.q, times, axis=0) if len(times) > 1 else np.zeros_like(ik.q)
     velocities[0] = velocities[-1] = 0.0
-    return JointPlan(times, ik.q, velocities, np.asarray(plan.grippers, float))
+    return JointPlan(times, ik.q, velocities, gripper_commands(plan.grippers))
 
 
 def observation_from_joints(kinematics, joint_names, joint_positions, object_ids, object_poses) -> Observation:
