@@ -8,41 +8,41 @@ rosbag2_bagfile_information:
     lfd.object_ids: red_block,green_block
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
-    lfd.start_ns: '2462500000'
+    lfd.start_ns: '2200000000'
     lfd.state: complete
     lfd.task_name: pick_and_place
   duration:
-    nanoseconds: 13437500000
+    nanoseconds: 13600000000
   files:
   - duration:
-      nanoseconds: 13437500000
-    message_count: 340
+      nanoseconds: 13600000000
+    message_count: 410
     path: pp_01.mcap
     starting_time:
-      nanoseconds_since_epoch: 2462500000
-  message_count: 340
+      nanoseconds_since_epoch: 2200000000
+  message_count: 410
   relative_file_paths:
   - pp_01.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 2462500000
+    nanoseconds_since_epoch: 2200000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 69
+  - message_count: 70
     topic_metadata:
       name: /fiducials
       offered_qos_profiles: []
       serialization_format: cdr
       type: lfd_msgs/msg/ObjectPoseArray
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 269
+  - message_count: 272
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 1
+  - message_count: 67
     topic_metadata:
       name: /lfd/active_arm
       offered_qos_profiles: []

@@ -8,24 +8,24 @@ rosbag2_bagfile_information:
     lfd.object_ids: red_block,green_block
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
-    lfd.start_ns: '35200000000'
+    lfd.start_ns: '34400000000'
     lfd.state: complete
     lfd.task_name: pick_and_place
   duration:
-    nanoseconds: 14683333333
+    nanoseconds: 14741666667
   files:
   - duration:
-      nanoseconds: 14683333333
-    message_count: 372
+      nanoseconds: 14741666667
+    message_count: 446
     path: pp_03.mcap
     starting_time:
-      nanoseconds_since_epoch: 35200000000
-  message_count: 372
+      nanoseconds_since_epoch: 34400000000
+  message_count: 446
   relative_file_paths:
   - pp_03.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 35200000000
+    nanoseconds_since_epoch: 34400000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 76
@@ -35,14 +35,14 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: lfd_msgs/msg/ObjectPoseArray
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 1
+  - message_count: 74
     topic_metadata:
       name: /lfd/active_arm
       offered_qos_profiles: []
       serialization_format: cdr
       type: std_msgs/msg/UInt8
       type_description_hash: RIHS01_6138bd83d8c3569cb80a667db03cfc1629f529fee79d944c39c34e352e72f010
-  - message_count: 294
+  - message_count: 295
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []

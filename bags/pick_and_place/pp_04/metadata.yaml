@@ -8,41 +8,41 @@ rosbag2_bagfile_information:
     lfd.object_ids: red_block,green_block
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
-    lfd.start_ns: '51200000000'
+    lfd.start_ns: '50200000000'
     lfd.state: complete
     lfd.task_name: pick_and_place
   duration:
-    nanoseconds: 15341666667
+    nanoseconds: 15541666667
   files:
   - duration:
-      nanoseconds: 15341666667
-    message_count: 388
+      nanoseconds: 15541666667
+    message_count: 470
     path: pp_04.mcap
     starting_time:
-      nanoseconds_since_epoch: 51200000000
-  message_count: 388
+      nanoseconds_since_epoch: 50200000000
+  message_count: 470
   relative_file_paths:
   - pp_04.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 51200000000
+    nanoseconds_since_epoch: 50200000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 79
+  - message_count: 80
     topic_metadata:
       name: /fiducials
       offered_qos_profiles: []
       serialization_format: cdr
       type: lfd_msgs/msg/ObjectPoseArray
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 1
+  - message_count: 78
     topic_metadata:
       name: /lfd/active_arm
       offered_qos_profiles: []
       serialization_format: cdr
       type: std_msgs/msg/UInt8
       type_description_hash: RIHS01_6138bd83d8c3569cb80a667db03cfc1629f529fee79d944c39c34e352e72f010
-  - message_count: 307
+  - message_count: 311
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []

@@ -8,7 +8,7 @@ rosbag2_bagfile_information:
     lfd.object_ids: marker_holder,checkbox_robot,checkbox_male,checkbox_female
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
-    lfd.start_ns: '35600000000'
+    lfd.start_ns: '33200000000'
     lfd.state: complete
     lfd.task_name: whiteboard
   duration:
@@ -16,16 +16,16 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 9120833333
-    message_count: 235
+    message_count: 280
     path: wb_04.mcap
     starting_time:
-      nanoseconds_since_epoch: 35600000000
-  message_count: 235
+      nanoseconds_since_epoch: 33200000000
+  message_count: 280
   relative_file_paths:
   - wb_04.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 35600000000
+    nanoseconds_since_epoch: 33200000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 50
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: lfd_msgs/msg/ObjectPoseArray
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 1
+  - message_count: 46
     topic_metadata:
       name: /lfd/active_arm
       offered_qos_profiles: []

@@ -8,24 +8,24 @@ rosbag2_bagfile_information:
     lfd.object_ids: marker_holder,checkbox_robot,checkbox_male,checkbox_female
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
-    lfd.start_ns: '46000000000'
+    lfd.start_ns: '43200000000'
     lfd.state: complete
     lfd.task_name: whiteboard
   duration:
-    nanoseconds: 8983333333
+    nanoseconds: 8962500000
   files:
   - duration:
-      nanoseconds: 8983333333
-    message_count: 231
+      nanoseconds: 8962500000
+    message_count: 275
     path: wb_05.mcap
     starting_time:
-      nanoseconds_since_epoch: 46000000000
-  message_count: 231
+      nanoseconds_since_epoch: 43200000000
+  message_count: 275
   relative_file_paths:
   - wb_05.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 46000000000
+    nanoseconds_since_epoch: 43200000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 49
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: lfd_msgs/msg/ObjectPoseArray
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 1
+  - message_count: 45
     topic_metadata:
       name: /lfd/active_arm
       offered_qos_profiles: []
