@@ -46,11 +46,11 @@ from typing import Any
 import numpy as np
 
 from lfd_data.geometry import (matrix_to_quat, pose_compose, pose_inverse, quat_canonical, quat_conjugate,
-                               quat_exp, quat_log, quat_multiply, quat_normalize)
+                               quat_exp, quat_log, quat_multiply, quat_normalize, quat_to_matrix)
 from lfd_data.model import DataError, arm_index
 
 from .kinematics import Pr2Kinematics
-from .scene import Scene, quat_yaw
+from .scene import Scene, quat_yaw, yaw_quat
 
 TASKS = {"pick_and_place": ("", "fast"), "whiteboard": ("", "over_head")}
 GRIPPER_OPEN = 0.09
@@ -239,7 +239,29 @@ def _rng(rng) -> np.random.Generator:
     return np.random.default_rng(rng)
 
 
-def _pick_and_place(st: TeacherState, arm: int, pl: _Planner, rng, home_pose, from_current: bool):
+def tilted_down_quat(yaw: float, pitch: float) -> np.ndarray:
+    """``down_quat(yaw)`` tilted by ``pitch`` (rad) about the fingers' closing axis, the tool's x axis
+    leaning forward (for reaching farther: the pads stay parallel to the grasped faces)."""
+    c, s_ = np.cos(pitch), np.sin(pitch)
+    Ry = np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]])       # rotation about the tool y axis by -pitch
+    return matrix_to_quat(quat_to_matrix(down_quat(yaw)) @ Ry.T)
+
+
+PITCHES_DEG = (0.0, 10.0, 20.0, 30.0, 40.0)
+
+
+def _reachable(kin: Pr2Kinematics, arm: int, poses, q_seed) -> bool:
+    return all(kin.ik(arm, p, q_seed, restarts=2).ok for p in poses)
+
+
+def _with_z(pose: np.ndarray, dz: float) -> np.ndarray:
+    out = np.array(pose, float)
+    out[2] += dz
+    return out
+
+
+def _pick_and_place(st: TeacherState, arm: int, pl: _Planner, rng, home_pose, from_current: bool,
+                    kin: Pr2Kinematics, q0: np.ndarray):
     for need in ("red_block", "green_block"):
         if need not in st.object_poses:
             raise TeacherError(f"pick_and_place needs an object {need!r}; the scene has {sorted(st.object_poses)}")
@@ -256,44 +278,64 @@ def _pick_and_place(st: TeacherState, arm: int, pl: _Planner, rng, home_pose, fr
             pl.grip(GRIPPER_OPEN, "release")
         pl.move(home_pose, "return_home", blend=turn_around, **transfer)
         return
+
+    def place_poses(red_now: np.ndarray, tool_T_block: np.ndarray):
+        """Tool poses (above, place, up) putting the red block upright on the green one, its yaw
+        turned by the least multiple-of-90-degrees-equivalent angle onto green's."""
+        d_yaw = _grasp_yaw(quat_yaw(green[3:]) - quat_yaw(red_now[3:]))
+        target = np.concatenate([green[:2] + rng.uniform(-0.004, 0.004, 2),
+                                 [green[2] + green_h / 2 + red_h / 2 + 0.004],
+                                 quat_multiply(yaw_quat(quat_yaw(red_now[3:]) + d_yaw), upright_part(red_now))])
+        place = pose_compose(target, pose_inverse(tool_T_block))
+        return _with_z(place, rng.uniform(0.08, 0.13)), place, _with_z(place, rng.uniform(0.08, 0.13))
+
     if not (from_current and held == "red_block"):
         if from_current and st.gripper.get(arm, GRIPPER_OPEN) < GRIPPER_OPEN - 0.01:
             pl.grip(GRIPPER_OPEN, "reach_red")
-        # 1. reach above the red block
         yaw = _grasp_yaw(quat_yaw(red[3:]))
-        q_down = down_quat(yaw)
-        above = np.concatenate([red[:3] + [rng.uniform(-0.01, 0.01), rng.uniform(-0.01, 0.01),
-                                           rng.uniform(0.09, 0.14)], q_down])
-        pl.move(above, "reach_red", blend=into_descent, **transfer)
-        # 2. descend, grasp, lift (one skill in the thesis' segmentation)
-        grasp = np.concatenate([red[:3] + [rng.uniform(-0.003, 0.003), rng.uniform(-0.003, 0.003),
-                                           rng.uniform(0.0, 0.008)], q_down])
+        offset = np.array([rng.uniform(-0.003, 0.003), rng.uniform(-0.003, 0.003), rng.uniform(0.0, 0.008)])
+        above_dz, lift_dz = rng.uniform(0.09, 0.14), rng.uniform(0.09, 0.14)
+        chosen = None
+        for pitch_deg in PITCHES_DEG:       # top-down if possible, leaning forward for far blocks
+            q_grasp = tilted_down_quat(yaw, np.deg2rad(pitch_deg + (rng.uniform(0, 3) if pitch_deg else 0)))
+            grasp = np.concatenate([red[:3] + offset, q_grasp])
+            tool_T_block = pose_compose(pose_inverse(grasp), red)
+            above_g, place, up = place_poses(red, tool_T_block)
+            cand = (_with_z(grasp, above_dz), grasp, _with_z(grasp, lift_dz), above_g, place, up)
+            if _reachable(kin, arm, cand, q0):
+                chosen = cand
+                break
+        if chosen is None:
+            raise TeacherError("pick_and_place: the red block at "
+                               f"{np.round(red[:3], 3).tolist()} or the green block at {np.round(green[:3], 3).tolist()} "
+                               "(torso frame) is out of the left arm's reach for a grasp tilted up to "
+                               f"{PITCHES_DEG[-1]:.0f} deg; move them closer")
+        above_r, grasp, lift, above_g, place, up = chosen
+        # 1. reach above the red block; 2. descend, grasp, lift (one skill in the thesis'
+        # segmentation); 3. home
+        pl.move(above_r, "reach_red", blend=into_descent, **transfer)
         pl.move(grasp, "grasp_lift", mean_speed=0.12, min_time=0.8)
         pl.grip(GRIPPER_CLOSED, "grasp_lift", lead=rng.uniform(0.10, 0.18))
-        lift = grasp.copy()
-        lift[2] += rng.uniform(0.09, 0.14)
         pl.move(lift, "grasp_lift", mean_speed=0.14, min_time=0.8, blend=(0.05, 0.2))
-        # 3. home
         pl.move(home_pose, "return_home_1", blend=turn_around, **transfer)
-        tool_to_block = red[2] - grasp[2]               # block centre relative to the tool, z
     else:
-        ee = pl.last_pose
-        tool_to_block = red[2] - ee[2]
-    # 4. place on the green block: the red block's centre half a block above green's top face
-    yaw = _grasp_yaw(quat_yaw(green[3:]))
-    q_down = down_quat(yaw)
-    place_z = green[2] + green_h / 2 + red_h / 2 + 0.004 - tool_to_block
-    xy = green[:2] + rng.uniform(-0.004, 0.004, 2)
-    above = np.concatenate([xy, [place_z + rng.uniform(0.08, 0.13)], q_down])
-    pl.move(above, "place", blend=into_descent, **transfer)
-    place = np.concatenate([xy, [place_z], q_down])
+        # carry on with the block in the hand: keep the grasp as it is
+        tool_T_block = pose_compose(pose_inverse(pl.last_pose), red)
+        above_g, place, up = place_poses(red, tool_T_block)
+        if not _reachable(kin, arm, (above_g, place, up), q0):
+            raise TeacherError(f"pick_and_place: the green block at {np.round(green[:3], 3).tolist()} (torso "
+                               "frame) is out of reach with the red block held as it is")
+    # 4. place on the green block, open, lift; 5. home
+    pl.move(above_g, "place", blend=into_descent, **transfer)
     pl.move(place, "place", mean_speed=0.12, min_time=0.8)
     pl.grip(GRIPPER_OPEN, "place")
-    up = place.copy()
-    up[2] += rng.uniform(0.08, 0.13)
     pl.move(up, "place", mean_speed=0.14, min_time=0.8, blend=(0.05, 0.2))
-    # 5. home
     pl.move(home_pose, "return_home_2", blend=turn_around, **transfer)
+
+
+def upright_part(pose: np.ndarray) -> np.ndarray:
+    """The rotation of a pose without its yaw (Rz(yaw)^-1 * q), for keeping a block's tilt."""
+    return quat_multiply(quat_conjugate(yaw_quat(quat_yaw(pose[3:]))), pose[3:])
 
 
 def _whiteboard(st: TeacherState, arm: int, pl: _Planner, rng, variant: str, from_current: bool):
@@ -387,7 +429,7 @@ def scripted_demonstration(task: str, scene_state_or_sim, rng, variant: str = ""
     start_pose = kin.fk(a, q0)
     pl = _Planner(start_pose, st.gripper.get(a, GRIPPER_OPEN), rng, speed)
     if task == "pick_and_place":
-        _pick_and_place(st, a, pl, rng, home_pose, from_current_state)
+        _pick_and_place(st, a, pl, rng, home_pose, from_current_state, kin, q0)
     else:
         _whiteboard(st, a, pl, rng, variant, from_current_state)
     if not pl.items:
@@ -409,6 +451,46 @@ def scripted_demonstration(task: str, scene_state_or_sim, rng, variant: str = ""
                            f"(tool at {np.round(poses[i, :3], 3).tolist()} in the torso frame, "
                            f"error {traj.pos_err[i] * 1000:.1f} mm / {traj.rot_err[i]:.1f} deg); "
                            f"move the objects closer to the left arm")
-    qs = traj.q.copy()
+    qs = _home_exactly(kin, a, times, traj.q, poses, steps, home_q)
     qs[0] = q0
     return [ArmMotion(arm=a, times=times, q=qs, gripper=grip, poses=poses, steps=steps)]
+
+
+def _home_exactly(kin: Pr2Kinematics, arm: int, times, q, poses, steps, home_q) -> np.ndarray:
+    """Return home in joint space too: the 7-DOF arm drifts in its null space along a Cartesian
+    path, so a smooth joint offset is added (zero at the start; at each passage home the null-space
+    offset to the configuration nearest home_q with the same tool pose; minimum-jerk in between),
+    and every pose is re-solved from the offset configuration; the plain IK path is kept if that
+    fails anywhere or is less smooth."""
+    anchors = [(0.0, np.zeros(7))]
+    home_p = kin.fk(arm, home_q)[:3]
+    for name, t0, t_end in steps:
+        if name.startswith("return_home"):
+            sel = np.where((times >= t0) & (times <= t_end + 0.5))[0]
+            i = int(sel[np.argmin(np.linalg.norm(poses[sel, :3] - home_p, axis=1))])
+            # the configuration nearest home with the same tool pose: a null-space offset
+            alt = kin.ik(arm, kin.fk(arm, q[i]), home_q, pos_tol=1e-4, rot_tol_deg=0.05, restarts=0)
+            if alt.ok:
+                anchors.append((times[i], alt.q - q[i]))
+    if len(anchors) == 1:
+        return q.copy()
+    delta = np.zeros_like(q)
+    for (ta, da), (tb, db) in zip(anchors[:-1], anchors[1:]):
+        sel = (times >= ta) & (times <= tb)
+        s = _min_jerk((times[sel] - ta) / max(tb - ta, 1e-9))
+        delta[sel] = da + s[:, None] * (db - da)
+    delta[times > anchors[-1][0]] = anchors[-1][1]
+    # re-solve every pose from the offset configuration: IK removes only the task-space error the
+    # offset causes, so the null-space part is kept
+    corrected = np.empty_like(q)
+    for i in range(len(q)):
+        if not np.any(delta[i]):
+            corrected[i] = q[i]
+            continue
+        res = kin.ik(arm, poses[i], q[i] + delta[i], pos_tol=2e-4, rot_tol_deg=0.05, max_iters=60, restarts=0)
+        if not res.ok:
+            return q.copy()
+        corrected[i] = res.q
+    if np.max(np.abs(np.diff(corrected, axis=0))) > max(0.08, 1.5 * np.max(np.abs(np.diff(q, axis=0)))):
+        return q.copy()
+    return corrected

@@ -226,7 +226,7 @@ def test_teacher_errors(kin):
         scripted_demonstration("juggle", scene, 0, kinematics=kin)
     with pytest.raises(TeacherError, match="variant"):
         scripted_demonstration("pick_and_place", scene, 0, variant="over_head", kinematics=kin)
-    with pytest.raises(TeacherError, match="out of reach"):
+    with pytest.raises(TeacherError, match="out of the left arm's reach"):
         scripted_demonstration("pick_and_place", scene.with_object_poses({"red_block": {"position": [1.05, -0.5]}}),
                                0, kinematics=kin)
     with pytest.raises(TeacherError, match="needs an object"):
