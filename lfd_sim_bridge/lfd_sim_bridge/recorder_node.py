@@ -63,6 +63,8 @@ class DemoRecorderNode(Node):
         self.required_objects = [str(x) for x in self.declare_parameter("required_objects", [""]).value if x]
         self.raw_joint_state_hz = float(self.declare_parameter("raw_joint_state_hz", 0.0).value)
         self.max_sighting_age = float(self.declare_parameter("max_sighting_age", 0.0).value)
+        if not self.rate_hz > 0:
+            raise DataError(f"parameter rate_hz must be positive, got {self.rate_hz}")
         if self.smoothing not in rec.SMOOTHING_METHODS:
             raise DataError(f"parameter smoothing={self.smoothing!r}; expected one of {rec.SMOOTHING_METHODS}")
         self.kinematics = rec.pr2_recorder_kinematics()

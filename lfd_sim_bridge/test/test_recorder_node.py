@@ -36,6 +36,7 @@ class FakeRobot:
         self.arm_pub = node.create_publisher(UInt8, "/lfd/active_arm", 10)
         self.objects = list(objects)
         self.publish_fiducials = False
+        self.paused = False
         self.k = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -52,6 +53,9 @@ class FakeRobot:
         from sensor_msgs.msg import JointState
 
         while not self._stop.is_set():
+            if self.paused:
+                time.sleep(0.01)
+                continue
             t = self.stamp(self.k)
             js = JointState(name=self.names, position=self.q(self.k))
             js.header.stamp.sec, js.header.stamp.nanosec = divmod(t, S)
@@ -124,6 +128,14 @@ def test_recorder_services_refusals_and_bag_contents(ros_node, start_node, tmp_p
         # mid-recording the bag is already readable
         assert any(t == "/joint_states" for t, _, _ in bags.iter_messages(r.bag_path))
         s = call_service(ros_node, stop, StopRecording.Request(), 30)
+        # a recording without robot data is refused, naming it; what it has is kept
+        short = StartRecording.Request(task_name="pick_and_place", demo_id="pp_short", required_objects=["red_block"])
+        robot.paused = True   # no robot time passes between start and stop
+        _wait(ros_node, 0.2)
+        assert call_service(ros_node, start, short, 10).success
+        bad = call_service(ros_node, stop, StopRecording.Request(), 30)
+        assert not bad.success and "pp_short" in bad.message and "no joint states" in bad.message, bad.message
+        assert (tmp_path / "pp_short" / "metadata.yaml").exists()
     finally:
         robot.stop()
     assert s.success, s.message
