@@ -5,7 +5,8 @@ Prints: physics steps/s headless (idle and while following a trajectory) and the
 at 240 Hz; head-camera render and fiducial detection time per frame (and the frame rate they
 allow); fiducial pose errors over random configurations; IK time per pose (single solves from
 a perturbed seed, and per pose inside ik_trajectory); teacher planning time; the sim time / wall
-time of executing a whole pick-and-place demonstration.
+time of executing a whole pick-and-place demonstration; the teacher's success rate over random
+configurations of both scenes (red block on green; pen tip drawing inside the robot checkbox).
 """
 from __future__ import annotations
 
@@ -107,10 +108,58 @@ def main() -> int:
     t = time.perf_counter()
     kin.fk(0, m.q)
     t_fk = (time.perf_counter() - t) / len(m.q)
+    sweep(kin, rng, 4 * reps)
     print(f"IK: {t_ik * 1000:.2f} ms per pose from a perturbed seed ({np.mean(oks) * 100:.0f} % within 5 mm / 2 deg); "
           f"{t_traj * 1e6:.0f} us per pose in ik_trajectory; FK {t_fk * 1e6:.0f} us per configuration")
     sim.close()
     return 0
+
+
+def sweep(kin, rng, n) -> None:
+    from lfd_data.geometry import quat_to_matrix
+    scene = load_scene("pick_and_place")
+    sim = Pr2Sim(scene)
+    ok = 0
+    for i in range(n):
+        while True:
+            r = [rng.uniform(0.5, 0.8), rng.uniform(0.1, 0.45)]
+            g = [rng.uniform(0.55, 0.78), rng.uniform(-0.1, 0.2)]
+            if np.hypot(r[0] - g[0], r[1] - g[1]) > 0.12:
+                break
+        sim.reset(scene.with_object_poses({"red_block": {"position": r, "yaw_deg": rng.uniform(-90, 90)},
+                                           "green_block": {"position": g, "yaw_deg": rng.uniform(-90, 90)}}))
+        m = scripted_demonstration("pick_and_place", sim, i, variant="fast" if i % 4 == 3 else "", kinematics=kin)[0]
+        sim.execute(0, m.times, m.q, m.gripper)
+        sim.step(120)
+        op = sim.object_poses()
+        red, green = op["red_block"], op["green_block"]
+        ok += np.linalg.norm(red[:2] - green[:2]) < 0.02 and abs(red[2] - green[2] - 0.0525) < 0.006
+    print(f"teacher pick_and_place: red block on green in {ok}/{n} random configurations")
+    sim.close()
+    scene = load_scene("whiteboard")
+    sim = Pr2Sim(scene)
+    ok = 0
+    for i in range(n):
+        sim.reset(scene.with_object_poses({
+            "whiteboard": {"position": [rng.uniform(0.66, 0.76), rng.uniform(-0.08, 0.08)], "yaw_deg": rng.uniform(-15, 15)},
+            "marker_holder": {"position": [rng.uniform(0.5, 0.62), rng.uniform(0.3, 0.42)], "yaw_deg": rng.uniform(-30, 30)}}))
+        box = sim.object_poses()["checkbox_robot"]
+        m = scripted_demonstration("whiteboard", sim, i, kinematics=kin)[0]
+        draw = [s for s in m.steps if s[0] == "draw_x"][0]
+        t0, touches = sim.time, []
+
+        def on_step(s):
+            if draw[1] <= s.time - t0 <= draw[2]:
+                p = s.object_poses()["marker"]
+                tip = p[:3] - quat_to_matrix(p[3:])[:, 2] * 0.075
+                if tip[2] - box[2] - 0.001 < 0.006:
+                    touches.append(tip[:2] - box[:2])
+
+        sim.execute(0, m.times, m.q, m.gripper, on_step=on_step)
+        t = np.array(touches)
+        ok += len(t) > 100 and np.max(np.abs(t)) < 0.02
+    print(f"teacher whiteboard: X drawn inside the robot checkbox in {ok}/{n} random configurations")
+    sim.close()
 
 
 if __name__ == "__main__":
