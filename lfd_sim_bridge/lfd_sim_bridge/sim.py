@@ -48,6 +48,7 @@ few millimetres at the tool frame.
 """
 from __future__ import annotations
 
+import os
 import threading
 from pathlib import Path
 from typing import Callable
@@ -127,6 +128,8 @@ class Pr2Sim:
         self.rng = np.random.default_rng(self.seed)
         self.dt = 1.0 / float(physics_hz)
         self.gui = bool(gui)
+        if self.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise RuntimeError("Pr2Sim(gui=True) needs a display (DISPLAY is not set); use gui=False")
         self._cid = pb.connect(pb.GUI if gui else pb.DIRECT)
         if self._cid < 0:
             raise RuntimeError("cannot connect to PyBullet")

@@ -104,3 +104,10 @@ def test_bad_trajectories_raise(sim):
         sim.execute(0, [0.2, 0.1], np.zeros((2, 7)))
     with pytest.raises(ValueError):
         sim.set_arm_targets(0, [np.nan] * 7)
+
+
+def test_gui_without_a_display_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(RuntimeError, match="display"):
+        Pr2Sim(load_scene("pick_and_place"), gui=True)
