@@ -12,7 +12,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Callable
 
-from lfd_data import DataError, Demonstration
+from lfd_data import ARM_NAMES, DataError, Demonstration
 
 from lfd_executive.task_model import TaskModel, exemplar_key
 
@@ -76,9 +76,13 @@ def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
     seg_config = SegmentationConfig(chains=config.chains, iterations=config.iterations, seed=config.seed,
                                     **({"jobs": config.jobs} if config.jobs else {}))
 
+    done_per_chain: dict[int, int] = {}
+
     def seg_progress(p):
+        # chains run in parallel processes: the overall fraction is the sum over chains
+        done_per_chain[p.chain] = p.iteration
         total = max(1, p.total_iterations * config.chains)
-        done = p.chain * p.total_iterations + p.iteration
+        done = sum(done_per_chain.values())
         report(LearningProgress("segment", 0.8 * min(1.0, done / total),
                                 f"segmenting: chain {p.chain} iteration {p.iteration}/{p.total_iterations}",
                                 p.chain, p.iteration, p.total_iterations, p.log_likelihood, p.num_modes))
@@ -136,7 +140,11 @@ def write_model(model: TaskModel, model_dir: str | pathlib.Path, overwrite: bool
     if (root / "model.json").exists() and not overwrite:
         raise DataError(f"{root} already holds a model; choose another directory or allow overwriting")
     root.mkdir(parents=True, exist_ok=True)
-    plot_segmentation(model.demonstrations, model.segmentation, str(root / "segmentation.png"))
+    by_id = {d.demo_id: d for d in model.demonstrations}
+    seg = model.segmentation
+    plot_segmentation([(f"{d.demo_id} ({ARM_NAMES[d.arm]})", by_id[d.demo_id].arm_state(d.arm), d.labels) for d in seg.demos],
+                      str(root / "segmentation.png"),
+                      title=f"BP-AR-HMM segmentation (seed {seg.seed}, {seg.num_motion_categories} motion categories)")
     model.fsa_basic.render(str(root / "fsa_basic.png"))
     model.fsa_split.render(str(root / "fsa.png"))
     model.pictures = {"segmentation": "segmentation.png", "fsa_basic": "fsa_basic.png", "fsa": "fsa.png"}
