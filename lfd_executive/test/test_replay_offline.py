@@ -1,0 +1,151 @@
+"""Replay (thesis Algorithm 5 step 5) in-process on the PyBullet PR2, against physical ground truth.
+
+Demonstrations come from the scripted teacher, recorded with the recorder's own processing; the
+segmentation is the teacher's own step boundaries (known answer), so these tests check frames ->
+DMPs -> FSA -> replay -> physics without depending on the sampler. The BP-AR-HMM path is tested
+end to end over DDS in tests/test_end_to_end.py.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lfd_data import DataError, DemoLabels, Segmentation, segments_from_labels
+
+STEP_LABELS = {"reach_red": 0, "grasp_lift": 1, "return_home_1": 2, "place": 3, "return_home_2": 2}
+DEMO_CONFIGS = [
+    ({"red_block": {"position": [0.60, 0.32]}, "green_block": {"position": [0.65, 0.05]}}, ""),
+    ({"red_block": {"position": [0.55, 0.22], "yaw_deg": 20}, "green_block": {"position": [0.70, 0.12], "yaw_deg": -15}}, ""),
+    ({"red_block": {"position": [0.66, 0.36], "yaw_deg": -25}, "green_block": {"position": [0.60, -0.02], "yaw_deg": 10}}, ""),
+    ({"red_block": {"position": [0.60, 0.32]}, "green_block": {"position": [0.65, 0.05]}}, "fast"),
+]
+NOVEL = [
+    {"red_block": {"position": [0.58, 0.27], "yaw_deg": 10}, "green_block": {"position": [0.68, 0.00]}},
+    {"red_block": {"position": [0.56, 0.34], "yaw_deg": 5}, "green_block": {"position": [0.70, 0.06], "yaw_deg": -20}},
+]
+
+
+@pytest.fixture(scope="module")
+def world():
+    from lfd_sim_bridge.kinematics import Pr2Kinematics
+    from lfd_sim_bridge.scene import load_scene
+    from lfd_sim_bridge.sim import Pr2Sim
+
+    scene = load_scene("pick_and_place")
+    sim = Pr2Sim(scene)
+    yield scene, sim, Pr2Kinematics()
+    sim.close()
+
+
+@pytest.fixture(scope="module")
+def model(world):
+    from lfd_executive.dmp import CartesianDmp
+    from lfd_executive.offline import teacher_demonstration
+    from lfd_executive.task_model import TaskModel, exemplar_key
+    from lfd_frames import detect_frames
+    from lfd_fsa import build_fsa, semantic_split
+
+    scene, sim, kin = world
+    demos, labels = [], []
+    for i, (config, variant) in enumerate(DEMO_CONFIGS):
+        sim.reset(scene.with_object_poses(config))
+        demo, steps = teacher_demonstration(sim, "pick_and_place", f"pp_{i + 1:02d}", seed=i, variant=variant, kinematics=kin)
+        lab = np.full(demo.num_steps, -1)
+        for name, t0, t1 in steps:
+            lab[(demo.times >= t0 - 1e-9) & (demo.times <= t1 + 1e-9)] = STEP_LABELS[name]
+        for t in range(demo.num_steps):  # steps between two teacher steps take the previous label
+            lab[t] = lab[t] if lab[t] >= 0 else lab[t - 1] if t else 0
+        demos.append(demo)
+        labels.append(lab)
+    seg = Segmentation([DemoLabels(d.demo_id, 0, lab, segments_from_labels(lab, d.demo_id, 0)) for d, lab in zip(demos, labels)],
+                       4, 0.0, 0)
+    seg, decisions = detect_frames(demos, seg)
+    dmps = {}
+    for d in demos:
+        for s in seg.segments():
+            if s.demo_id == d.demo_id:
+                sl = slice(s.start, s.end + 1)
+                dmps[exemplar_key(s)] = CartesianDmp.fit(d.times[sl] - d.times[s.start], d.ee_pose(0)[sl], d.gripper(0)[sl]).to_dict()
+    basic = build_fsa(demos, seg)
+    return TaskModel("pick_and_place", demos, seg, [], dmps, basic, semantic_split(basic))
+
+
+def test_frames_of_the_teacher_segments_are_the_thesis_ones(model):
+    """Reach and grasp in the red block's frame, place in the green block's, home in the torso's.
+
+    A home segment that the teacher blended into the next move ends short of home; if that end
+    is further than the clustering threshold from every other home end it is a singleton, and
+    gets 'none' (thesis 4.4.3), whose goal is the exemplar's own, as the torso frame's is.
+    """
+    frames = [[s.coordinate_frame for s in d.segments] for d in model.segmentation.demos]
+    for f in frames:
+        assert f[0:2] == ["red_block", "red_block"] and f[3] == "green_block", frames
+        assert f[2] in ("torso", "none") and f[4] in ("torso", "none"), frames
+    homes = [x for f in frames for x in (f[2], f[4])]
+    assert homes.count("torso") >= len(homes) - 1, frames
+
+
+@pytest.mark.parametrize("method", ["fsa-split", "fixed-order"])
+def test_replay_in_novel_configurations_puts_the_red_block_on_the_green_one(world, model, method):
+    from lfd_executive.demo import judge_pick_and_place
+    from lfd_executive.offline import SimRobot
+    from lfd_executive.replay import TaskReplayer
+
+    scene, sim, kin = world
+    for config in NOVEL:
+        trial = scene.with_object_poses(config)
+        sim.reset(trial)
+        result = TaskReplayer(model, SimRobot(sim, kin, model.object_ids), method=method).run(timeout=120)
+        sim.step(240)  # let the blocks settle for a second
+        ok, detail = judge_pick_and_place(trial, sim.world_object_poses())
+        assert result.success, result.message
+        assert [r.coordinate_frame for r in result.executed][:2] == ["red_block", "red_block"]
+        assert [r.coordinate_frame for r in result.executed][3] == "green_block"
+        assert ok, detail
+
+
+def test_fsa_basic_loops_where_the_split_fsa_does_not(world, model):
+    """Without splitting, 'go home' (L2) has two successors; its classifier must tell the two visits apart."""
+    assert set(model.fsa_basic.successors("L2")) == {"L3", "END"}
+    assert [s.criterion for s in model.fsa_split.splits] == ["successor"]
+
+
+def test_unreachable_goal_and_missing_objects_fail_with_a_clear_reason(world, model):
+    from lfd_executive.offline import SimRobot
+    from lfd_executive.replay import TaskReplayer
+
+    scene, sim, kin = world
+    far = scene.with_object_poses({"red_block": {"position": [0.62, 0.85]}, "green_block": {"position": [0.65, 0.05]}})
+    sim.reset(far)
+    result = TaskReplayer(model, SimRobot(sim, kin, model.object_ids, use_fiducials=False)).run(timeout=60)
+    assert not result.success
+    assert "unreachable" in result.message or "did not reach" in result.message, result.message
+
+    sim.reset(scene)
+    robot = SimRobot(sim, kin, model.object_ids + ["blue_block"], use_fiducials=False)
+    with pytest.raises(DataError, match="missing from view: \\['blue_block'\\]"):
+        robot.observe()
+    bad = TaskReplayer(model, SimRobot(sim, kin, ["green_block"], use_fiducials=False)).run(timeout=10)
+    assert not bad.success and "red_block" in bad.message, bad.message
+
+
+def test_task_model_round_trip_and_mismatch(tmp_path, model):
+    import json
+
+    from lfd_executive.task_model import TaskModel
+
+    model.save(tmp_path / "m")
+    back = TaskModel.load(tmp_path / "m")
+    assert [d.demo_id for d in back.demonstrations] == [d.demo_id for d in model.demonstrations]
+    assert all(a.equals(b) for a, b in zip(model.demonstrations, back.demonstrations))
+    assert back.dmps == json.loads(json.dumps(model.dmps))
+    assert back.fsa_split.summary() == model.fsa_split.summary()
+    with pytest.raises(DataError, match="already holds a model"):
+        model.save(tmp_path / "m")
+    dmps = json.loads((tmp_path / "m" / "dmps.json").read_text())
+    dmps["dmps"].pop(next(iter(dmps["dmps"])))
+    (tmp_path / "m" / "dmps.json").write_text(json.dumps(dmps))
+    with pytest.raises(DataError, match="do not match"):
+        TaskModel.load(tmp_path / "m")
+    with pytest.raises(DataError, match="missing"):
+        TaskModel.load(tmp_path / "nothing")
