@@ -1,0 +1,256 @@
+"""End to end over DDS, with every node a separate process (thesis Algorithms 4-5).
+
+1. ``lfd demo`` (the README's main job) learns pick-and-place from the shipped bags with the
+   thesis' settings (10 chains x 1000 iterations) and replays it in the 5 novel configurations:
+   all 5 must put the red block on the green one (judged from the simulator's ground truth).
+2. On a graph of our own, using that learned model: interactive correction (interrupt -> the
+   robot stops -> the rest is recorded as a new demonstration -> relearn from scratch -> the
+   same configuration succeeds), cancel of the replay action, and bad input (a model directory
+   that does not match, an unreachable configuration, an object missing from view) failing with
+   a clear reason while the graph keeps running.
+"""
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from harness import ROOT, call_service
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+NOVEL = ROOT / "lfd_executive" / "lfd_executive" / "data" / "pick_and_place_novel.yaml"
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    t0 = time.monotonic()
+    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--out", str(out)], capture_output=True,
+                          text=True, timeout=900, env=dict(os.environ))
+    wall = time.monotonic() - t0
+    print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
+    report = json.loads((out / "report.json").read_text()) if (out / "report.json").exists() else None
+    return out, proc, report, wall
+
+
+def test_lfd_demo_learns_from_the_bags_and_succeeds_in_5_novel_configurations(demo_run):
+    out, proc, report, wall = demo_run
+    assert report is not None, proc.stderr[-3000:]
+    for key in ("task", "method", "trials", "successes", "trials_total"):
+        assert key in report
+    assert report["task"] == "pick_and_place" and report["method"] == "fsa-split" and report["trials_total"] == 5
+    failed = [(t["configuration"], t["detail"]) for t in report["trials"] if not t["success"]]
+    assert report["successes"] == 5, failed
+    assert proc.returncode == 0
+    md = (out / "report.md").read_text()
+    assert "5 / 5 trials succeeded" in md and "| 5 |" in md
+    for fig in ("segmentation.png", "fsa_basic.png", "fsa.png"):
+        assert (out / "model" / fig).stat().st_size > 10_000, fig
+    assert f"report: {out / 'report.md'}" in proc.stdout
+    print(f"lfd demo wall time: {wall:.0f} s")
+
+
+# -- a graph of our own ------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def graph(demo_run, tmp_path_factory, ros_context):
+    import rclpy
+
+    from harness import NodeProcess
+
+    out = demo_run[0]
+    model = out / "model"
+    assert (model / "model.json").exists(), "needs the model learned by lfd demo"
+    work = tmp_path_factory.mktemp("graph")
+    node = rclpy.create_node("e2e_test")
+    procs = [
+        NodeProcess("lfd_sim_bridge", "sim_bridge_node", parameters={"scene": "pick_and_place"}),
+        NodeProcess("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(work / "corrections")}),
+        NodeProcess("lfd_executive", "dmp_planner_node"),
+        NodeProcess("lfd_executive", "learning_node"),
+        NodeProcess("lfd_executive", "executive_node", parameters={"model_dir": str(model), "corrections_dir": str(work / "corrections")}),
+    ]
+    try:
+        procs[0].wait_for(node, services=["/lfd/reset_scene"], actions=["/lfd/execute_trajectory"], timeout=90)
+        procs[2].wait_for(node, services=["/lfd/plan_dmp"], timeout=60)
+        procs[4].wait_for(node, services=["/lfd/replay", "/lfd/interrupt", "/lfd/relearn"], actions=["/lfd/replay"], timeout=60)
+        yield node, procs, model, work
+    finally:
+        for p in procs:
+            code = p.stop()
+            if code not in (0, -2, None):
+                print(f"----- {p.executable} exited {code} -----\n{p.output()[-4000:]}")
+        node.destroy_node()
+
+
+def _reset(node, config: dict) -> None:
+    from lfd_msgs.msg import SceneObject
+    from lfd_msgs.srv import ResetScene
+
+    from lfd_data.conversions import pose_to_msg
+    from lfd_sim_bridge.scene import load_scene
+
+    scene = load_scene("pick_and_place").with_object_poses(config)
+    objects = [SceneObject(object_id=o.id, pose=pose_to_msg(o.pose)) for o in scene.objects]
+    res = call_service(node, node.create_client(ResetScene, "/lfd/reset_scene"), ResetScene.Request(objects=objects), timeout=60)
+    assert res.success, res.message
+    return scene
+
+
+def _judge(node, scene):
+    from lfd_executive.demo import GroundTruth, judge_pick_and_place
+
+    return judge_pick_and_place(scene, GroundTruth(node).fresh(node, settle=1.0))
+
+
+def _joint_speed(node, duration: float = 0.5) -> float:
+    """Largest arm joint speed seen on /joint_states over ``duration`` seconds."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    speeds = []
+    sub = node.create_subscription(JointState, "/joint_states", lambda m: speeds.append(max(abs(v) for v in m.velocity[:17]) if m.velocity else 0.0), 10)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < duration:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    node.destroy_subscription(sub)
+    assert speeds, "no /joint_states"
+    return max(speeds)
+
+
+def _replay_async(node, model_dir: str = ""):
+    from lfd_msgs.srv import Replay
+
+    client = node.create_client(Replay, "/lfd/replay")
+    assert client.wait_for_service(timeout_sec=10)
+    return client.call_async(Replay.Request(model_dir=model_dir, timeout=180.0))
+
+
+def _wait_progress(node, count: int, timeout: float = 60.0) -> list:
+    import rclpy
+    from lfd_msgs.msg import Progress
+
+    seen = []
+    sub = node.create_subscription(Progress, "/lfd/replay/progress", seen.append, 10)
+    t0 = time.monotonic()
+    while len(seen) < count and time.monotonic() - t0 < timeout:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    node.destroy_subscription(sub)
+    assert len(seen) >= count, f"saw {len(seen)} primitives in {timeout} s"
+    return seen
+
+
+CONFIG = {"red_block": {"position": [0.57, 0.30], "yaw_deg": 12}, "green_block": {"position": [0.69, 0.03]}}
+
+
+def test_interactive_correction_is_recorded_and_relearned(graph):
+    import rclpy
+    from lfd_msgs.srv import Interrupt, LearnTask
+
+    from lfd_data.bags import read_demonstration
+    from lfd_executive.task_model import TaskModel
+
+    node, procs, model, work = graph
+    scene = _reset(node, CONFIG)
+    future = _replay_async(node)
+    _wait_progress(node, 2)                       # reach and grasp done: interrupt mid-task
+    res = call_service(node, node.create_client(Interrupt, "/lfd/interrupt"),
+                       Interrupt.Request(reason="test correction", record_correction=True), timeout=10)
+    assert res.success and res.correction_bag, res.message
+    rclpy.spin_until_future_complete(node, future, timeout_sec=30)
+    assert future.done() and not future.result().success
+    assert "stopped" in future.result().message or "interrupted" in future.result().message, future.result().message
+
+    bag = pathlib.Path(res.correction_bag)
+    deadline = time.monotonic() + 180
+    correction = None
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.2)
+        try:
+            correction = read_demonstration(bag)
+            break
+        except Exception:
+            time.sleep(0.5)
+    assert correction is not None, f"no correction bag at {bag}:\n{procs[4].output()[-3000:]}"
+    assert correction.is_correction and correction.num_steps > 20
+    assert _judge(node, scene)[0], "the teacher's correction should have finished the task"
+
+    before = {p: p.stat().st_mtime for p in (model / "demonstrations").rglob("*") if p.is_file()}
+    relearned = work / "relearned"
+    res = call_service(node, node.create_client(LearnTask, "/lfd/relearn"),
+                       LearnTask.Request(model_dir=str(relearned), seed=-1), timeout=600)
+    assert res.success, res.message
+    new = TaskModel.load(relearned)
+    old = TaskModel.load(model)
+    assert len(new.demonstrations) == len(old.demonstrations) + 1
+    assert [d.demo_id for d in new.demonstrations][:-1] == [d.demo_id for d in old.demonstrations]
+    assert new.demonstrations[-1].is_correction
+    assert before == {p: p.stat().st_mtime for p in (model / "demonstrations").rglob("*") if p.is_file()}, "demonstrations were touched"
+
+    scene = _reset(node, CONFIG)
+    rclpy.spin_until_future_complete(node, fut := _replay_async(node, str(relearned)), timeout_sec=240)
+    assert fut.done() and fut.result().success, fut.result().message
+    ok, detail = _judge(node, scene)
+    assert ok, detail
+
+
+def test_cancel_stops_the_robot(graph):
+    import rclpy
+    from lfd_msgs.action import Replay
+    from rclpy.action import ActionClient
+
+    node, procs, model, work = graph
+    _reset(node, CONFIG)
+    client = ActionClient(node, Replay, "/lfd/replay")
+    assert client.wait_for_server(timeout_sec=10)
+    feedback = []
+    goal_future = client.send_goal_async(Replay.Goal(model_dir=str(model), timeout=120.0), feedback_callback=feedback.append)
+    rclpy.spin_until_future_complete(node, goal_future, timeout_sec=10)
+    handle = goal_future.result()
+    assert handle.accepted
+    t0 = time.monotonic()
+    while not feedback and time.monotonic() - t0 < 60:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    assert feedback and feedback[0].feedback.progress.primitive.node, "no per-primitive feedback"
+    p = feedback[0].feedback.progress.primitive
+    assert p.exemplar and p.coordinate_frame
+    time.sleep(0.5)                               # in the middle of the next primitive
+    cancel = handle.cancel_goal_async()
+    rclpy.spin_until_future_complete(node, cancel, timeout_sec=10)
+    result = handle.get_result_async()
+    rclpy.spin_until_future_complete(node, result, timeout_sec=30)
+    assert result.done() and not result.result().result.success
+    time.sleep(0.3)
+    assert _joint_speed(node) < 0.05, "the arm keeps moving after cancel"
+
+
+def test_bad_input_fails_the_trial_with_a_clear_reason_and_the_graph_keeps_running(graph, tmp_path):
+    import rclpy
+
+    node, procs, model, work = graph
+    broken = tmp_path / "broken_model"
+    shutil.copytree(model, broken)
+    (broken / "fsa.json").write_text("{not json")
+    rclpy.spin_until_future_complete(node, f := _replay_async(node, str(broken)), timeout_sec=30)
+    assert not f.result().success and "fsa.json" in f.result().message, f.result().message
+
+    rclpy.spin_until_future_complete(node, f := _replay_async(node, str(tmp_path / "no_such_model")), timeout_sec=30)
+    assert not f.result().success and "model.json" in f.result().message, f.result().message
+
+    # in view of the head camera, out of the left arm's reach
+    _reset(node, {"red_block": {"position": [0.95, 0.0]}, "green_block": {"position": [0.65, 0.05]}})
+    rclpy.spin_until_future_complete(node, f := _replay_async(node, str(model)), timeout_sec=200)
+    assert not f.result().success and "unreachable" in f.result().message, f.result().message
+
+    # within reach, out of the head camera's view
+    _reset(node, {"red_block": {"position": [0.50, 0.55]}, "green_block": {"position": [0.65, 0.05]}})
+    rclpy.spin_until_future_complete(node, f := _replay_async(node, str(model)), timeout_sec=60)
+    assert not f.result().success and "missing from view" in f.result().message, f.result().message
+    assert all(p.alive() for p in procs), [p.executable for p in procs if not p.alive()]
