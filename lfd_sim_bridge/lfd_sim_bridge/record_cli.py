@@ -91,11 +91,21 @@ def _executable(name: str) -> str:
     raise FileNotFoundError(f"{name} not found under AMENT_PREFIX_PATH (is the workspace built and sourced?)")
 
 
+_READY: set = set()
+
+
 def _call(node, client, request, timeout: float):
     import rclpy
 
     if not client.wait_for_service(timeout_sec=30.0):
         raise RuntimeError(f"service {client.srv_name} is not available")
+    if id(client) not in _READY:
+        # A request sent the moment a service appears can lose its reply (the server has not yet
+        # matched this client's reply reader): let discovery finish both ways first.
+        end = time.monotonic() + 0.7
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        _READY.add(id(client))
     fut = client.call_async(request)
     rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
     if not fut.done():

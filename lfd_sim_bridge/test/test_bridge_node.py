@@ -96,12 +96,19 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
 
     from lfd_msgs.action import ExecuteTrajectory
     from lfd_msgs.msg import ExecutionStatus, GripperCommand, ObjectPoseArray, SceneObject
-    from lfd_msgs.srv import ResetScene
+    from std_msgs.msg import UInt8
+
+    from lfd_msgs.srv import ResetScene, RunTeacher
     from lfd_sim_bridge.kinematics import arm_joint_names
 
     bridge = start_node("lfd_sim_bridge", "sim_bridge_node",
                         parameters={"scene": "pick_and_place", "real_time_factor": 2.0, "fiducial_noise": False})
     bridge.wait_for(ros_node, services=SERVICES, actions=["/lfd/execute_trajectory"])
+    halt = ros_node.create_client(Trigger, "/lfd/stop")
+    reset = ros_node.create_client(ResetScene, "/lfd/reset_scene")
+    teach = ros_node.create_client(RunTeacher, "/lfd/run_teacher")
+    for c in (halt, reset, teach):   # then let discovery finish both ways (a first reply can be lost)
+        assert c.wait_for_service(timeout_sec=30)
     latest, status, gt = {}, [], []
     ros_node.create_subscription(JointState, "/joint_states", lambda m: latest.update(js=m), 10)
     ros_node.create_subscription(ExecutionStatus, "/lfd/execution_status", status.append, 50)
@@ -134,6 +141,7 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     # 2. by action: feedback and result
     client = ActionClient(ros_node, ExecuteTrajectory, "/lfd/execute_trajectory")
     assert client.wait_for_server(timeout_sec=10)
+    _collect(ros_node, 0.5, None)   # discovery both ways before the first goal
     feedback = []
     goal = ExecuteTrajectory.Goal(arm=0, trajectory=_traj(left, q0, 1.0, target))
     fut = client.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback.fraction))
@@ -154,7 +162,7 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     res_fut = fut.result().get_result_async()
     _collect(ros_node, 1.0, None)
-    stop = call_service(ros_node, ros_node.create_client(Trigger, "/lfd/stop"), Trigger.Request(), 10)
+    stop = call_service(ros_node, halt, Trigger.Request(), 10)
     assert stop.success and "holding" in stop.message
     rclpy.spin_until_future_complete(ros_node, res_fut, timeout_sec=10)
     res = res_fut.result().result
@@ -165,19 +173,13 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     assert abs(held[left[0]] - q0[0]) < 0.25  # far from the 20 s target
 
     # 4. stop also ends a teacher demonstration at once (and the teacher publishes its arm)
-    from std_msgs.msg import UInt8
-
-    from lfd_msgs.srv import RunTeacher
-
     arms = []
     ros_node.create_subscription(UInt8, "/lfd/active_arm", arms.append, 50)
-    teach = ros_node.create_client(RunTeacher, "/lfd/run_teacher")
-    assert teach.wait_for_service(timeout_sec=10)
-    call_service(ros_node, ros_node.create_client(ResetScene, "/lfd/reset_scene"), ResetScene.Request(), 10)
+    call_service(ros_node, reset, ResetScene.Request(), 10)
     fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", seed=2))
     _collect(ros_node, 1.5, None)
     t_stop = time.monotonic()
-    assert call_service(ros_node, ros_node.create_client(Trigger, "/lfd/stop"), Trigger.Request(), 10).success
+    assert call_service(ros_node, halt, Trigger.Request(), 10).success
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     assert time.monotonic() - t_stop < 3.0
     assert not fut.result().success and "stopped" in fut.result().message
@@ -198,7 +200,6 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     assert not fut.result().accepted
 
     # 6. reset the scene with new object poses (world frame)
-    reset = ros_node.create_client(ResetScene, "/lfd/reset_scene")
     obj = SceneObject(object_id="red_block")
     obj.pose.position.x, obj.pose.position.y, obj.pose.position.z = 0.55, 0.25, 0.78
     obj.pose.orientation.w = 1.0

@@ -84,6 +84,14 @@ class FakeRobot:
         self._thread.join()
 
 
+def _ready(node, *clients):
+    """Wait for the services, then let discovery finish both ways: a request sent the moment a
+    service appears can lose its reply (the server has not yet matched the client's reader)."""
+    for c in clients:
+        assert c.wait_for_service(timeout_sec=30), c.srv_name
+    _wait(node, 0.7)
+
+
 def _wait(node, seconds):
     import rclpy
 
@@ -103,6 +111,7 @@ def test_recorder_services_refusals_and_bag_contents(ros_node, start_node, tmp_p
     rec.wait_for(ros_node, services=["/lfd/start_recording", "/lfd/stop_recording"])
     start = ros_node.create_client(StartRecording, "/lfd/start_recording")
     stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
+    _ready(ros_node, start, stop)
 
     r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place"), 10)
     assert not r.success and "no /joint_states" in r.message
@@ -167,6 +176,7 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(ros_node, start_node, tmp
     rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(tmp_path)})
     rec.wait_for(ros_node, services=["/lfd/start_recording"])
     start = ros_node.create_client(StartRecording, "/lfd/start_recording")
+    _ready(ros_node, start)
     robot = FakeRobot(ros_node, objects=("red_block", "green_block"))
     try:
         robot.publish_fiducials = True
@@ -207,6 +217,7 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     teach = ros_node.create_client(RunTeacher, "/lfd/run_teacher")
     start = ros_node.create_client(StartRecording, "/lfd/start_recording")
     stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
+    _ready(ros_node, reset, teach, start, stop)
     assert call_service(ros_node, reset, ResetScene.Request(), 20).success
     req = StartRecording.Request(task_name="pick_and_place", demo_id="sim_demo_01",
                                  required_objects=["red_block", "green_block"], active_arm=0)
@@ -301,9 +312,11 @@ def test_lfd_record_correction_continues_the_task_from_the_current_state(ros_nod
     bridge.wait_for(ros_node, services=["/lfd/run_teacher", "/lfd/stop"])
     rec.wait_for(ros_node, services=["/lfd/start_recording"])
     teach = ros_node.create_client(RunTeacher, "/lfd/run_teacher")
+    halt = ros_node.create_client(Trigger, "/lfd/stop")
+    _ready(ros_node, teach, halt)
     fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", variant="fast", seed=1))
     _wait(ros_node, 1.5)   # <= 4.5 s of the ~9 s demonstration: before the place (grasped or not yet)
-    call_service(ros_node, ros_node.create_client(Trigger, "/lfd/stop"), Trigger.Request(), 10)
+    call_service(ros_node, halt, Trigger.Request(), 10)
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=20)
     assert not fut.result().success
     cmd = [str(root / ".venv" / "bin" / "lfd"), "record", "--task", "pick_and_place", "--attach", "--correction",
