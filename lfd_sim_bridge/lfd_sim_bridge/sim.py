@@ -42,6 +42,9 @@ removed as soon as the gripper is commanded to open wider than it was when the g
 (+4 mm). The constraint's force is capped (``GRASP_MAX_FORCE``), so a collision can still tear the
 object out of the hand.
 
+Arm targets are clamped to the URDF's joint limits and rate-limited to its joint velocity limits
+(the PR2's published values), whether they come from set_arm_targets or a trajectory.
+
 Arms: the PR2's passive gravity counterbalance is not modelled; instead the position controllers
 get more torque than the published effort limits (``ARM_FORCE``), which keeps tracking within a
 few millimetres at the tool frame.
@@ -72,6 +75,7 @@ FINGER_FORCE = 40.0
 FINGER_SPEED = 0.12          # m/s per finger
 ARM_FORCE = np.array([400.0, 400.0, 200.0, 200.0, 60.0, 60.0, 30.0])   # N m
 GRASP_MAX_FORCE = 200.0      # N
+ARM_ACCEL = 8.0              # rad/s^2, for bare position goals (set_arm_targets)
 HEAD_JOINTS = ("head_pan_joint", "head_tilt_joint")
 FINGERS = ("gripper_l_finger_joint", "gripper_r_finger_joint")
 
@@ -161,6 +165,19 @@ class Pr2Sim:
         self._arm_idx = [[self._joint_index[n] for n in arm_joint_names(a)] for a in (0, 1)]
         self._finger_idx = [[self._joint_index[p + f] for f in FINGERS] for p in ARM_PREFIX]
         self._finger_links = [set(f) for f in self._finger_idx]   # link index == joint index
+        self._arm_lower, self._arm_upper, self._arm_vmax = [], [], []
+        for idx in self._arm_idx:
+            infos = [pb.getJointInfo(self._robot, j, physicsClientId=c) for j in idx]
+            lo = np.array([i[8] for i in infos])
+            hi = np.array([i[9] for i in infos])
+            cont = hi < lo            # PyBullet reports continuous joints as lower 0 > upper -1
+            self._arm_lower.append(np.where(cont, -np.inf, lo))
+            self._arm_upper.append(np.where(cont, np.inf, hi))
+            self._arm_vmax.append(np.array([i[11] for i in infos]))
+        self._last_cmd = [np.zeros(7), np.zeros(7)]
+        self._goal = [np.zeros(7), np.zeros(7)]
+        self._goal_vel: list[np.ndarray | None] = [None, None]
+        self._last_cmd_vel = [np.zeros(7), np.zeros(7)]
         self._palm = [self._link_index[p + "gripper_palm_link"] for p in ARM_PREFIX]
         self._tool = [self._link_index[p + "gripper_tool_frame"] for p in ARM_PREFIX]
         self._torso = self._link_index["torso_lift_link"]
@@ -272,6 +289,8 @@ class Pr2Sim:
                         self.set_gripper_target(arm, g)
                     if done:
                         self._traj[arm] = None
+                elif not np.array_equal(self._last_cmd[arm], self._goal[arm]) or np.any(self._last_cmd_vel[arm]):
+                    self._apply_arm(arm)
             pb.stepSimulation(physicsClientId=self._cid)
             self._steps += 1
             self._update_grasps()
@@ -295,10 +314,41 @@ class Pr2Sim:
     def home_configuration(self, arm) -> np.ndarray:
         return HOME_LEFT.copy() if arm_index(arm) == 0 else HOME_LEFT * MIRROR
 
-    def _command_arm(self, arm: int, q, qd=None) -> None:
+    def _command_arm(self, arm: int, q, qd=None, limit_rate: bool = True) -> None:
+        """Position targets, clamped to the joint limits and rate-limited to the PR2's joint
+        velocity limits (from the URDF), as the real controllers would."""
+        q = np.clip(np.asarray(q, float), self._arm_lower[arm], self._arm_upper[arm])
+        self._goal[arm] = q
+        self._goal_vel[arm] = None if qd is None else np.clip(qd, -self._arm_vmax[arm], self._arm_vmax[arm])
+        if not limit_rate:
+            self._last_cmd[arm] = q.copy()
+            self._last_cmd_vel[arm] = np.zeros(7)
+        self._apply_arm(arm)
+
+    def _apply_arm(self, arm: int) -> None:
+        """Send the next step towards the arm's goal (called every physics step). Trajectory
+        samples (which come with velocities) are rate-limited; a bare position goal is approached
+        with a velocity- and acceleration-limited (trapezoidal) profile that stops at the goal."""
+        vmax, dt = self._arm_vmax[arm], self.dt
+        last = self._last_cmd[arm]
+        d = self._goal[arm] - last
+        qd = self._goal_vel[arm]
+        if qd is not None:
+            q = last + np.clip(d, -vmax * dt, vmax * dt)
+            self._last_cmd_vel[arm] = (q - last) / dt
+        else:
+            v_stop = np.sign(d) * np.minimum(np.abs(d) / dt, np.sqrt(2.0 * ARM_ACCEL * np.abs(d)))
+            v_des = np.clip(v_stop, -vmax, vmax)
+            v = self._last_cmd_vel[arm] + np.clip(v_des - self._last_cmd_vel[arm], -ARM_ACCEL * dt, ARM_ACCEL * dt)
+            q = last + v * dt
+            if np.all(np.abs(d) < 1e-6):
+                q, v = self._goal[arm].copy(), np.zeros(7)
+            self._last_cmd_vel[arm] = v
+            qd = v
+        self._last_cmd[arm] = q
         pb.setJointMotorControlArray(
             self._robot, self._arm_idx[arm], pb.POSITION_CONTROL, targetPositions=list(q),
-            targetVelocities=list(np.zeros(7) if qd is None else qd), forces=list(ARM_FORCE),
+            targetVelocities=list(qd), forces=list(ARM_FORCE),
             positionGains=[0.3] * 7, velocityGains=[1.0] * 7, physicsClientId=self._cid)
 
     def set_arm_targets(self, arm, q, velocities=None) -> None:
@@ -433,7 +483,7 @@ class Pr2Sim:
         for a in (0, 1):
             for j, v in zip(self._arm_idx[a], self.home_configuration(a)):
                 pb.resetJointState(self._robot, j, float(v), 0.0, physicsClientId=c)
-            self._command_arm(a, self.home_configuration(a))
+            self._command_arm(a, self.home_configuration(a), limit_rate=False)
             for j in self._finger_idx[a]:
                 pb.resetJointState(self._robot, j, GRIPPER_MAX / 2, 0.0, physicsClientId=c)
             self.set_gripper_target(a, GRIPPER_MAX)
@@ -446,7 +496,7 @@ class Pr2Sim:
         """Stop now: cancel trajectories and hold the arms and grippers where they are."""
         for a in (0, 1):
             self._traj[a] = None
-            self._command_arm(a, self.arm_positions(a))
+            self._command_arm(a, self.arm_positions(a), limit_rate=False)
             self.set_gripper_target(a, min(self._gripper_target[a], self.gripper_opening(a) + 0.002)
                                     if self._grasp[a] is not None else self.gripper_opening(a))
 

@@ -111,3 +111,22 @@ def test_gui_without_a_display_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(RuntimeError, match="display"):
         Pr2Sim(load_scene("pick_and_place"), gui=True)
+
+
+def test_targets_respect_joint_position_and_velocity_limits(sim):
+    sim.reset()
+    q0 = sim.arm_positions(0)
+    target = q0.copy()
+    target[3] = 1.0          # elbow flex beyond its upper limit 0
+    target[0] = q0[0] - 1.0  # shoulder pan: a 1 rad jump
+    sim.set_arm_targets(0, target)
+    vmax_pan = 3.48
+    peak, elbow_max = 0.0, -np.inf
+    for _ in range(240):
+        sim.step()
+        peak = max(peak, abs(sim.joint_velocities()[3]))
+        elbow_max = max(elbow_max, sim.arm_positions(0)[3])
+    assert elbow_max < 0.005                                     # no overshoot past the stop
+    assert abs(sim.arm_positions(0)[3]) < 0.002                  # and it settles at the limit
+    assert peak <= vmax_pan * 1.05                               # rate-limited at the PR2's 3.48 rad/s
+    np.testing.assert_allclose(sim.arm_positions(0)[0], q0[0] - 1.0, atol=0.02)   # ... but gets there
