@@ -27,8 +27,11 @@ API::
                                      # scene.camera.noise_std grey levels drawn from the seeded rng
     sim.set_trajectory(arm, times, q (N, 7), gripper=None)   # followed by later step() calls
     sim.trajectory_active(arm) -> bool
-    sim.execute(arm, times, q, gripper=None, stop_event=None, on_step=None) -> bool (False if stopped)
-    sim.close()
+    sim.execute(arm, times, q, gripper=None, stop_event=None, on_step=None, settle=0.0)
+                                     # steps until done; -> False if stop_event was set (then holds)
+    sim.camera_matrix(); sim.camera_pose(); sim.link_pose(link_name); sim.torso_pose_world()
+    sim.to_torso(world_pose); sim.to_world(torso_pose); sim.gripper_target(arm)
+    sim.close()                      # also a context manager
 
 Trajectories: ``times`` (N,) are seconds relative to the moment the trajectory is set; between
 samples the targets are interpolated linearly (positions) with the matching feed-forward velocity.
@@ -39,8 +42,8 @@ grip, so a fixed constraint is created between the palm and an object while the 
 closed (target below the current opening) as soon as both finger pads touch that object; from
 then on the pads hold at the object's surface instead of squeezing further, and the constraint is
 removed as soon as the gripper is commanded to open wider than it was when the grasp was made
-(+4 mm). The constraint's force is capped (``GRASP_MAX_FORCE``), so a collision can still tear the
-object out of the hand.
+(+4 mm). The constraint's force is capped at ``GRASP_MAX_FORCE`` (200 N): a held object pressed
+against an obstacle gives way in the hand instead of the solver forcing it through.
 
 Arm targets are clamped to the URDF's joint limits and rate-limited to its joint velocity limits
 (the PR2's published values), whether they come from set_arm_targets or a trajectory.
