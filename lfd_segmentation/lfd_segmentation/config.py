@@ -47,6 +47,11 @@ class SegmentationConfig:
     initial_blocks: int = 2          # initial mode sequence: this many blocks per sequence, unique labels
     data_driven_birth: bool = True   # birth proposals fitted on a random window (Hughes et al. 2012)
     birth_window: tuple = (15, 100)  # window length range for data-driven births
+    split_merge: bool = False        # split-merge moves (after Hughes et al. 2012), collapsed over theta and eta.
+                                     # Off by default: measured, its step-wise sequential-allocation proposals
+                                     # were never accepted on our test data (see the README) and cost 3-5x a sweep
+    split_merge_every: int = 1       # one split-merge proposal every this many sweeps
+    split_merge_stick: float = 0.9   # sequential allocation: weight of keeping the predecessor's side
     # -- preprocessing (thesis Ch. 4.4.2 / toolbox) -------------------------------------------
     smoothing_radius: int = 0        # moving-average radius; 0 = none (our recorder already smooths at 10 Hz;
                                      # the toolbox smooths raw joint logs with radius 10)

@@ -91,12 +91,13 @@ def prepare(chunks_per_seq: Sequence[Sequence[np.ndarray]], names: Sequence[str]
     config.check()
     names = list(names)
     chunks_per_seq = [[np.asarray(c) for c in cs] for cs in chunks_per_seq]
-    d = check_sequences(chunks_per_seq, names, min_steps=min_steps)
+    d_raw = check_sequences(chunks_per_seq, names, min_steps=min_steps)
     chunks_per_seq = [[smooth(np.asarray(c, float), config.smoothing_radius) for c in cs] for cs in chunks_per_seq]
     if preprocessing is None:
         preprocessing = fit_preprocessing([c for cs in chunks_per_seq for c in cs], config.min_diff_std)
-    elif len(preprocessing.mean) != d:
-        raise DataError(f"the skill library has {len(preprocessing.mean)} dimensions, the data {d}")
+    elif len(preprocessing.mean) != d_raw:
+        raise DataError(f"the skill library has {len(preprocessing.mean)} dimensions, the data {d_raw}")
+    d = int(np.sum(preprocessing.keep))
     seqs, seq_index = [], []
     r = config.ar_order
     for i, cs in enumerate(chunks_per_seq):
@@ -108,6 +109,8 @@ def prepare(chunks_per_seq: Sequence[Sequence[np.ndarray]], names: Sequence[str]
         raise DataError(f"no sequence is longer than the AR order {r}: {names}")
     diffs = np.vstack([np.diff(preprocessing.apply(c), axis=0) for cs in chunks_per_seq for c in cs if len(c) > 1])
     var = diffs.var(axis=0, ddof=1) if len(diffs) > 1 else np.ones(d)
+    if frozen is not None and frozen.A.shape[1] != d:
+        raise DataError(f"the skill library's modes have {frozen.A.shape[1]} dimensions, the preprocessed data {d}")
     S0_diag = np.maximum(var, 1e-2)
     return Problem(names, seqs, seq_index, len(chunks_per_seq), [[len(c) for c in cs] for cs in chunks_per_seq], d,
                    preprocessing, S0_diag, config, frozen, arm)
@@ -258,7 +261,7 @@ def _run_pool(tasks, jobs, emit, done_count, cancel):
 
 def _raw_parameters(A: np.ndarray, Sigma: np.ndarray, pp: Preprocessing, r: int, affine: bool) -> dict:
     """Map a mode's VAR parameters from preprocessed to raw units (y_raw = s * y + mu)."""
-    s, mu = pp.scale, pp.mean
+    s, mu = pp.scale[pp.keep], pp.mean[pp.keep]
     d = len(s)
     blocks = [np.diag(s) @ A[:, j * d:(j + 1) * d] @ np.diag(1.0 / s) for j in range(r)]
     b = mu - sum(B @ mu for B in blocks)
@@ -308,6 +311,7 @@ def finish(problem: Problem, results: list[ChainResult], next_label: int) -> tup
         "format": MODEL_FORMAT, "version": MODEL_VERSION,
         "arm": ARM_NAMES[problem.arm],
         "dimension": problem.d, "ar_order": cfg.ar_order, "affine": cfg.affine,
+        "modelled_dimensions": [int(i) for i in np.flatnonzero(problem.preprocessing.keep)],
         "preprocessing": {**problem.preprocessing.to_dict(), "smoothing_radius": cfg.smoothing_radius},
         "prior": {"M": "zeros", "K": f"{cfg.k_precision} * I", "nu": problem.d + cfg.nu_offset,
                   "S0_diag": (cfg.sigma_scale * problem.S0_diag).tolist()},

@@ -439,3 +439,144 @@ def local_transition_counts(z, starts, feats, n_slots):
             continue
         out[pos[z[t - 1]], pos[z[t]]] += 1.0
     return out
+
+
+# -- split-merge (Hughes, Fox, Sudderth 2012): collapsed MNIW marginals and sequential allocation --
+
+@nb.njit(**_JIT)
+def mniw_log_marginal(S, n, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu):
+    """log p(Y | X) of the steps with statistics ``S = sum [x; y][x; y]^T`` (n steps), with the VAR
+    parameters integrated out under MNIW(M, K^{-1}, nu, S0):
+    ``-nd/2 log(pi) + d/2 log|K| - d/2 log|Sxx'| + nu/2 log|S0| - nu'/2 log|S'| + log G_d(nu'/2) - log G_d(nu/2)``."""
+    d, m = M.shape
+    Sxx = np.empty((m, m))
+    Syx = np.empty((d, m))
+    Syy = np.empty((d, d))
+    MK = M @ K
+    MKM = MK @ M.T
+    for i in range(m):
+        for j in range(m):
+            Sxx[i, j] = S[i, j] + K[i, j]
+    for i in range(d):
+        for j in range(m):
+            Syx[i, j] = S[m + i, j] + MK[i, j]
+        for j in range(d):
+            Syy[i, j] = S[m + i, m + j] + MKM[i, j]
+    L = np.linalg.cholesky(Sxx)
+    ld_xx = 0.0
+    for i in range(m):
+        ld_xx += 2.0 * math.log(L[i, i])
+    # Syx Sxx^{-1} Syx^T via the Cholesky factor: V = L^{-1} Syx^T
+    V = np.linalg.solve(L, np.ascontiguousarray(Syx.T))
+    Sn = np.empty((d, d))
+    for i in range(d):
+        for j in range(d):
+            s = 0.0
+            for l in range(m):
+                s += V[l, i] * V[l, j]
+            Sn[i, j] = S0[i, j] + Syy[i, j] - s
+    Ln = np.linalg.cholesky(Sn)
+    ld_n = 0.0
+    for i in range(d):
+        ld_n += 2.0 * math.log(Ln[i, i])
+    nun = nu + n
+    lmg = 0.25 * d * (d - 1) * math.log(math.pi)
+    for j in range(d):
+        lmg += math.lgamma(0.5 * nun - 0.5 * j)
+    return (-0.5 * n * d * math.log(math.pi) + 0.5 * d * logdet_K - 0.5 * d * ld_xx + 0.5 * nu * logdet_S0
+            - 0.5 * nun * ld_n + lmg - lmg_nu)
+
+
+@nb.njit(**_JIT)
+def sequential_allocation(Zxy, steps, prev, fixed, u, labels, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu, stick,
+                          propose, ignore_likelihood):
+    """Allocate the steps of one motion category to two (a = 0, b = 1) in the given order.
+
+    ``steps`` are global step indices (the two anchors first, their labels ``fixed``), ``prev[i]``
+    the position in ``steps`` of step i's predecessor in its chunk (-1 if it is not in the set).
+    Each step goes to a or b with probability proportional to its collapsed predictive likelihood
+    times ``stick`` (or ``1 - stick``) for agreeing (disagreeing) with its predecessor. With
+    ``propose`` the labels are drawn (uniforms ``u``) into ``labels``; otherwise the given
+    ``labels`` are scored. Returns (log q, log ML_a, log ML_b)."""
+    q = Zxy.shape[1]
+    Sa = np.zeros((q, q))
+    Sb = np.zeros((q, q))
+    na = 0
+    nb_ = 0
+    mla = mniw_log_marginal(Sa, 0.0, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
+    mlb = mla
+    logq = 0.0
+    n = steps.shape[0]
+    for i in range(n):
+        z = Zxy[steps[i]]
+        if i < 2:
+            lab = fixed[i]
+        else:
+            if ignore_likelihood:
+                pa = 0.0
+                pb = 0.0
+                new_a = mla
+                new_b = mlb
+            else:
+                Sa2 = Sa + np.outer(z, z)
+                Sb2 = Sb + np.outer(z, z)
+                new_a = mniw_log_marginal(Sa2, na + 1.0, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
+                new_b = mniw_log_marginal(Sb2, nb_ + 1.0, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
+                pa = new_a - mla
+                pb = new_b - mlb
+            if prev[i] >= 0:
+                if labels[prev[i]] == 0:
+                    pa += math.log(stick)
+                    pb += math.log(1.0 - stick)
+                else:
+                    pa += math.log(1.0 - stick)
+                    pb += math.log(stick)
+            mx = max(pa, pb)
+            wa = math.exp(pa - mx)
+            wb = math.exp(pb - mx)
+            p_a = wa / (wa + wb)
+            if propose:
+                lab = 0 if u[i] < p_a else 1
+            else:
+                lab = labels[i]
+            if lab == 0:
+                logq += math.log(max(p_a, 1e-300))
+            else:
+                logq += math.log(max(1.0 - p_a, 1e-300))
+        labels[i] = lab
+        if lab == 0:
+            for r in range(q):
+                for c in range(q):
+                    Sa[r, c] += z[r] * z[c]
+            na += 1
+        else:
+            for r in range(q):
+                for c in range(q):
+                    Sb[r, c] += z[r] * z[c]
+            nb_ += 1
+    if not ignore_likelihood:
+        mla = mniw_log_marginal(Sa, float(na), M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
+        mlb = mniw_log_marginal(Sb, float(nb_), M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
+    return logq, mla, mlb
+
+
+@nb.njit(**_JIT)
+def log_mode_sequence_prior(z, starts, feats, n_slots, gamma, kappa):
+    """log p(z_i | F_i, gamma, kappa) with the transition weights integrated out: uniform initial
+    mode over the sequence's nf features at each chunk start, and for each row j a Dirichlet-
+    multinomial with parameters gamma + kappa [j = k] over the sequence's features."""
+    nf = feats.shape[0]
+    if nf == 0:
+        return -np.inf
+    n = local_transition_counts(z, starts, feats, n_slots)
+    out = -starts.shape[0] * math.log(nf)
+    tot = nf * gamma + kappa
+    for j in range(nf):
+        rs = 0.0
+        for k in range(nf):
+            a = gamma + (kappa if j == k else 0.0)
+            if n[j, k] > 0:
+                out += math.lgamma(a + n[j, k]) - math.lgamma(a)
+            rs += n[j, k]
+        out += math.lgamma(tot) - math.lgamma(tot + rs)
+    return out

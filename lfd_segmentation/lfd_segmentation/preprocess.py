@@ -20,18 +20,24 @@ from lfd_data import DataError
 
 @dataclass
 class Preprocessing:
-    mean: np.ndarray    # (d,) subtracted
-    scale: np.ndarray   # (d,) divided by (std of the first differences, floored)
+    mean: np.ndarray    # (D,) subtracted
+    scale: np.ndarray   # (D,) divided by (std of the first differences, floored)
+    keep: np.ndarray | None = None  # (D,) bool: dimensions modelled (exactly constant ones are dropped)
+
+    def __post_init__(self) -> None:
+        self.mean = np.asarray(self.mean, float)
+        self.scale = np.asarray(self.scale, float)
+        self.keep = np.ones(len(self.mean), bool) if self.keep is None else np.asarray(self.keep, bool)
 
     def apply(self, y: np.ndarray) -> np.ndarray:
-        return (np.asarray(y, float) - self.mean) / self.scale
+        return ((np.asarray(y, float) - self.mean) / self.scale)[:, self.keep]
 
     def to_dict(self) -> dict:
-        return {"mean": self.mean.tolist(), "scale": self.scale.tolist()}
+        return {"mean": self.mean.tolist(), "scale": self.scale.tolist(), "keep": self.keep.tolist()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "Preprocessing":
-        return cls(np.asarray(d["mean"], float), np.asarray(d["scale"], float))
+        return cls(np.asarray(d["mean"], float), np.asarray(d["scale"], float), d.get("keep"))
 
 
 def smooth(y: np.ndarray, radius: int) -> np.ndarray:
@@ -75,12 +81,22 @@ def check_sequences(chunks_per_seq: list[list[np.ndarray]], names: list[str], mi
 
 
 def fit_preprocessing(chunks: list[np.ndarray], min_diff_std: float) -> Preprocessing:
+    """Zero mean and unit-variance first differences per dimension (std floored at ``min_diff_std``).
+
+    A dimension whose value never changes (first differences all zero, e.g. a fixed orientation
+    in simulation) is dropped: under the MNIW model its residual is exactly zero, so its noise
+    variance shrinks like 1/n and the likelihood grows without bound with the number of steps a
+    mode owns, which biases the sampler towards merging everything.
+    """
     allc = np.vstack(chunks)
     mean = allc.mean(axis=0)
     diffs = [np.diff(c, axis=0) for c in chunks if len(c) > 1]
     dif = np.vstack(diffs) if diffs else np.zeros((1, allc.shape[1]))
     std = dif.std(axis=0, ddof=1) if len(dif) > 1 else np.zeros(allc.shape[1])
-    return Preprocessing(mean, np.maximum(std, min_diff_std))
+    keep = np.max(np.abs(dif), axis=0) > 1e-12 * np.maximum(1.0, np.abs(mean))
+    if not np.any(keep):
+        raise DataError("every dimension is constant over all the data: nothing to segment")
+    return Preprocessing(mean, np.maximum(std, min_diff_std), keep)
 
 
 @dataclass

@@ -106,7 +106,8 @@ class Chain:
         self.n_objects = self.N + (0 if frozen is None else int(frozen.n_objects))
         cap = nlib + self.N * config.initial_blocks + 8
         self._alloc(cap)
-        self.accept = {"shared": [0, 0], "birth": [0, 0], "death": [0, 0]}
+        self.accept = {"shared": [0, 0], "birth": [0, 0], "death": [0, 0], "split": [0, 0], "merge": [0, 0]}
+        self._sweeps = 0
         self._seq_ll = None
         if frozen is not None:
             for j in range(nlib):
@@ -343,6 +344,149 @@ class Chain:
                 else:
                     self.F[i, k] = 1
 
+    # -- split-merge (Hughes, Fox, Sudderth 2012) -------------------------------------------------
+    def _sm_constants(self):
+        if not hasattr(self, "_smc"):
+            p = self.prior
+            d = self.d
+            lmg = 0.25 * d * (d - 1) * math.log(math.pi) + sum(math.lgamma(0.5 * p.nu - 0.5 * j) for j in range(d))
+            self._smc = (p.M, p.K, float(p.nu), p.S0, float(np.linalg.slogdet(p.K)[1]), float(np.linalg.slogdet(p.S0)[1]),
+                         lmg)
+            starts = np.zeros(self.Zxy.shape[0] + 1, bool)
+            for i, s in enumerate(self.seqs):
+                starts[self.off[i] + s.starts] = True
+            self._is_start = starts
+        return self._smc
+
+    def _ibp_term(self, m: int) -> float:
+        N = self.n_objects
+        return math.lgamma(N - m + 1) + math.lgamma(m) - math.lgamma(N + 1)
+
+    def _log_pz(self, i: int, z: np.ndarray, f: np.ndarray) -> float:
+        feats = np.flatnonzero(f).astype(np.int64)
+        return kernels.log_mode_sequence_prior(z, self.seqs[i].starts, feats, self.cap, self.gamma, self.kappa)
+
+    _GHOST_NONE = (0.45, 0.45, 0.1)   # an object with neither side's steps keeps a, b or both
+    _GHOST_EXTRA = 0.1                # an object with one side's steps also keeps the other
+
+    def _ghost_logq(self, has_a: bool, has_b: bool, fa: int, fb: int) -> float:
+        if has_a and has_b:
+            return 0.0 if (fa and fb) else -np.inf
+        if has_a:
+            return math.log(self._GHOST_EXTRA if fb else 1 - self._GHOST_EXTRA) if fa else -np.inf
+        if has_b:
+            return math.log(self._GHOST_EXTRA if fa else 1 - self._GHOST_EXTRA) if fb else -np.inf
+        g = self._GHOST_NONE
+        return math.log(g[2] if (fa and fb) else g[0] if fa else g[1] if fb else 0.0) if (fa or fb) else -np.inf
+
+    def _split_merge(self, ignore_likelihood: bool = False) -> None:
+        """One split or merge proposal on (F, z) with theta and eta integrated out (a partially
+        collapsed step: theta and eta are drawn from their conditionals right after).
+
+        Two anchor steps are drawn uniformly. Same category k: propose splitting it in two by
+        sequential allocation of its steps (anchors first, then in time order; each step by its
+        collapsed MNIW predictive times a stickiness for its predecessor's side). Different
+        categories: propose merging them; the reverse split's allocation probability is scored.
+        Target: alpha^K exp(-alpha H_N) prod_k (N-m_k)!(m_k-1)!/N! * prod_i p(z_i | F_i) * prod_k ML_k.
+        """
+        cfg = self.cfg
+        M, K, nu, S0, ldK, ldS0, lmg = self._sm_constants()
+        Ttot = self.Zxy.shape[0]
+        if Ttot < 3:
+            return
+        zall = np.concatenate(self.z)
+        g1, g2 = (int(x) for x in self.rng.choice(Ttot, 2, replace=False))
+        k1, k2 = int(zall[g1]), int(zall[g2])
+        if self.frozen[k1] or self.frozen[k2]:
+            return
+        split = k1 == k2
+        members = np.flatnonzero((zall == k1) | (zall == k2))
+        rest = members[(members != g1) & (members != g2)]
+        steps = np.concatenate([[g1, g2], rest]).astype(np.int64)
+        pos = np.full(Ttot, -1, np.int64)
+        pos[steps] = np.arange(len(steps))
+        prev = np.where(self._is_start[steps], -1, pos[np.maximum(steps - 1, 0)]).astype(np.int64)
+        prev[steps == 0] = -1
+        fixed = np.array([0, 1], np.int64)
+        n = len(steps)
+        objs = np.searchsorted(self.off, steps, side="right") - 1
+        if split:
+            labels = np.empty(n, np.int64)
+            u = self.rng.random(n)
+            logq, mla, mlb = kernels.sequential_allocation(self.Zxy, steps, prev, fixed, u, labels, M, K, nu, S0, ldK,
+                                                           ldS0, lmg, cfg.split_merge_stick, True, ignore_likelihood)
+            b = self._free_slot()
+            a = k1
+            new_z = [z.copy() for z in self.z]
+            for st, lab, o in zip(steps, labels, objs):
+                if lab == 1:
+                    new_z[o][st - self.off[o]] = b
+            users = np.flatnonzero(self.F[:, a])
+            newF = self.F.copy()
+            for i in users:
+                has_a = bool(np.any(new_z[i] == a))
+                has_b = bool(np.any(new_z[i] == b))
+                if has_a and has_b:
+                    fa, fb = 1, 1
+                elif has_a:
+                    fa, fb = 1, int(self.rng.random() < self._GHOST_EXTRA)
+                elif has_b:
+                    fa, fb = int(self.rng.random() < self._GHOST_EXTRA), 1
+                else:
+                    r = self.rng.random()
+                    g = self._GHOST_NONE
+                    fa, fb = (1, 0) if r < g[0] else (0, 1) if r < g[0] + g[1] else (1, 1)
+                logq += self._ghost_logq(has_a, has_b, fa, fb)
+                newF[i, a], newF[i, b] = fa, fb
+            ma, mb, mk = int(newF[:, a].sum()), int(newF[:, b].sum()), len(users)
+            log_prior = math.log(self.alpha) + self._ibp_term(ma) + self._ibp_term(mb) - self._ibp_term(mk)
+            log_pz = sum(self._log_pz(i, new_z[i], newF[i]) - self._log_pz(i, self.z[i], self.F[i]) for i in users)
+            if ignore_likelihood:
+                log_ml = 0.0
+            else:
+                Z = self.Zxy[steps]
+                mlk = kernels.mniw_log_marginal(Z.T @ Z, float(n), M, K, nu, S0, ldK, ldS0, lmg)
+                log_ml = mla + mlb - mlk
+            log_r = log_prior + log_pz + log_ml - logq
+            self.accept["split"][1] += 1
+            if math.log(self.rng.random()) < log_r:
+                self.accept["split"][0] += 1
+                self.z = new_z
+                self.F = newF
+                self.alive[b] = True
+                self._seq_ll = None
+        else:
+            a, b = k1, k2
+            labels = np.where(zall[steps] == a, 0, 1).astype(np.int64)
+            logq, mla, mlb = kernels.sequential_allocation(self.Zxy, steps, prev, fixed, np.zeros(n), labels, M, K, nu,
+                                                           S0, ldK, ldS0, lmg, cfg.split_merge_stick, False,
+                                                           ignore_likelihood)
+            users = np.flatnonzero(self.F[:, a] | self.F[:, b])
+            for i in users:
+                logq += self._ghost_logq(bool(np.any(self.z[i] == a)), bool(np.any(self.z[i] == b)),
+                                         int(self.F[i, a]), int(self.F[i, b]))
+            new_z = [np.where(z == b, a, z) for z in self.z]
+            newF = self.F.copy()
+            newF[:, a] = self.F[:, a] | self.F[:, b]
+            newF[:, b] = 0
+            ma, mb, mk = int(self.F[:, a].sum()), int(self.F[:, b].sum()), len(users)
+            log_prior = -math.log(self.alpha) + self._ibp_term(mk) - self._ibp_term(ma) - self._ibp_term(mb)
+            log_pz = sum(self._log_pz(i, new_z[i], newF[i]) - self._log_pz(i, self.z[i], self.F[i]) for i in users)
+            if ignore_likelihood:
+                log_ml = 0.0
+            else:
+                Z = self.Zxy[steps]
+                mlk = kernels.mniw_log_marginal(Z.T @ Z, float(n), M, K, nu, S0, ldK, ldS0, lmg)
+                log_ml = mlk - mla - mlb
+            log_r = log_prior + log_pz + log_ml + logq
+            self.accept["merge"][1] += 1
+            if math.log(self.rng.random()) < log_r:
+                self.accept["merge"][0] += 1
+                self.z = new_z
+                self.F = newF
+                self.alive[b] = False
+                self._seq_ll = None
+
     def _sample_z(self) -> None:
         for i in range(self.N):
             feats = self._feats(i)
@@ -427,6 +571,9 @@ class Chain:
         self._sample_features()
         self._seq_ll = None
         self._sample_z()
+        self._sweeps += 1
+        if self.cfg.split_merge and self._sweeps % max(1, self.cfg.split_merge_every) == 0:
+            self._split_merge()
         self._sample_eta()
         self._sample_theta()
         self._sample_hyper()

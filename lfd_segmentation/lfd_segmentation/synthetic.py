@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lfd_data.geometry import quat_multiply
+
 
 def random_ar_modes(rng: np.random.Generator, K: int, d: int, noise: float = 0.5):
     """K clearly distinct stable VAR(1) modes: 0.95 x a rotation by well-separated angles
@@ -77,9 +79,10 @@ def _min_jerk(p0, p1, n):
 
 
 def smooth_pick_and_place(seed: int = 0, steps_per_skill=(40, 60), noise: float = 0.001,
-                          n_skills: int = 5, jitter: float = 0.03):
+                          n_skills: int = 5, jitter: float = 0.03, wrist_turn: float = 0.15):
     """One smooth 8-D demonstration: reach above red block, grasp/lift, go home, reach to green and
-    place/release, go home (the thesis' pick-and-place). Returns ``(Y (T, 8), skill (T,))``."""
+    place/release, go home (the thesis' pick-and-place). The gripper also turns about the vertical
+    by up to ``wrist_turn`` rad per skill (so every dimension moves). Returns ``(Y (T, 8), skill (T,))``."""
     rng = np.random.default_rng(seed)
     home = np.array([0.45, 0.25, 0.95])
     red = np.array([0.65, 0.05, 0.75]) + rng.uniform(-jitter, jitter, 3) * [1, 1, 0]
@@ -87,15 +90,18 @@ def smooth_pick_and_place(seed: int = 0, steps_per_skill=(40, 60), noise: float 
     # (goal, gripper at the goal, motion category): reach above red, descend and grasp, go home,
     # reach to green and release, go home (both "go home" skills are one category)
     plan = [(red + [0, 0, 0.10], 0.08, 0), (red, 0.0, 1), (home, 0.0, 2), (green, 0.08, 3), (home, 0.08, 2)][:n_skills]
-    quat = np.array([0.0, 0.7071, 0.0, 0.7071])
+    down = np.array([0.0, 0.7071, 0.0, 0.7071])   # gripper pointing down
     Ys, skill = [], []
-    pos, grip = home, 0.08
+    pos, grip, yaw = home, 0.08, 0.0
     for goal, g_goal, cat in plan:
         n = int(rng.integers(steps_per_skill[0], steps_per_skill[1] + 1))
         p = _min_jerk(pos, goal, n)
         # the gripper moves over about 1 s at the end of a skill that changes it
         g = np.interp(np.arange(n), [0, n - 11, n - 1], [grip, grip, g_goal])
-        q = np.tile(quat, (n, 1))
+        yaw_goal = rng.uniform(-wrist_turn, wrist_turn)
+        yaws = _min_jerk(np.array([yaw]), np.array([yaw_goal]), n)[:, 0]
+        q = np.array([quat_multiply(np.array([0.0, 0.0, np.sin(a / 2), np.cos(a / 2)]), down) for a in yaws])
+        yaw = yaw_goal
         Ys.append(np.hstack([p, q, g[:, None]]))
         skill.append(np.full(n, cat))
         pos, grip = goal, g_goal
