@@ -47,7 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--prefix", default="", help="bag/demo id prefix (default: pp for pick_and_place, wb for whiteboard)")
     parser.add_argument("--index-start", type=int, default=1, help="number of the first bag (<prefix>_<NN>)")
     parser.add_argument("--scene", default="", help="scene name or YAML (default: the task's built-in scene)")
-    parser.add_argument("--real-time-factor", type=float, default=0.0, help="sim pacing (0 = as fast as possible)")
+    parser.add_argument("--real-time-factor", type=float, default=None,
+                        help="sim pacing (0 = as fast as possible; default 0 with ArUco fiducials, whose rendering "
+                             "paces the sim, and 1 with --ground-truth-fiducials, so the recorder keeps up)")
     parser.add_argument("--ground-truth-fiducials", action="store_true",
                         help="object poses from the simulator's ground truth instead of ArUco detection")
     parser.add_argument("--raw-joint-state-hz", type=float, default=25.0,
@@ -120,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
     from lfd_sim_bridge.scene import load_configurations, load_scene
 
     scene_name = args.scene or args.task
+    if args.real_time_factor is None:
+        args.real_time_factor = 1.0 if args.ground_truth_fiducials else 0.0
     if not args.configurations and not args.correction:
         print("lfd record: --configurations is required (unless --correction)", file=sys.stderr)
         return 2
@@ -234,6 +238,8 @@ def run(args: argparse.Namespace) -> int:
             size = sum(f.stat().st_size for f in pathlib.Path(s.bag_path).iterdir()) / 1024
             print(f"  {demo_id}: configuration {k if config is not None else '(current state)'}, variant {args.variant or '-'}, seed {seed}: {s.num_steps} steps, "
                   f"{size:.0f} KiB, {time.monotonic() - t_wall:.0f} s  ({t.message})", flush=True)
+            if "warning" in s.message:
+                print(f"  {demo_id}: {s.message}", flush=True)
     except (RuntimeError, DataError) as exc:
         print(f"lfd record: {exc}  (node logs in {logs})", file=sys.stderr)
         code = 1

@@ -18,7 +18,8 @@ and ``/lfd/active_arm`` (std_msgs/UInt8). Services:
   :func:`lfd_sim_bridge.recording.build_demonstration` (FK of both arms, resampled to
   ``rate_hz``, smoothed with ``smoothing``, last observed object poses, active arm and its
   switches), appends it on ``/lfd/demonstration`` (lfd_msgs/Demonstration), and closes the bag
-  (indexed, zstd-compressed).
+  (indexed, zstd-compressed). The answer warns when joint states were missing for longer than a
+  step (a robot or network that could not keep up); a failed build keeps the raw bag.
 
 Time: everything is stamped in the robot's clock, taken from the messages themselves (joint
 state and fiducial header stamps: sim time with the sim bridge); bag time = header stamp, and
@@ -39,6 +40,7 @@ import re
 import threading
 import time
 
+import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -266,6 +268,12 @@ class DemoRecorderNode(Node):
         response.success, response.num_steps = True, demo.num_steps
         response.message = (f"recorded {demo.demo_id!r}: {demo.num_steps} steps ({demo.duration:.1f} s), "
                             f"{len(demo.arm_switches)} arm switches, into {session['path']}")
+        t_js, _ = session["joints"].arrays()
+        gap = float(np.max(np.diff(t_js))) * 1e-9 if len(t_js) > 1 else 0.0
+        if gap > 1.0 / self.rate_hz:
+            response.message += (f"; warning: joint states missing for up to {gap:.2f} s "
+                                 f"(the robot or the network could not keep up; interpolated)")
+            self.get_logger().warning(response.message)
         self.get_logger().info(response.message)
         return response
 
