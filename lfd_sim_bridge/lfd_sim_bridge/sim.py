@@ -143,7 +143,7 @@ class Pr2Sim:
         c = self._cid
         pb.setTimeStep(self.dt, physicsClientId=c)
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
-        pb.setPhysicsEngineParameter(numSolverIterations=60, physicsClientId=c)
+        pb.setPhysicsEngineParameter(numSolverIterations=30, physicsClientId=c)
         self._steps = 0
         self._urdf = Path(urdf_path) if urdf_path is not None else DEFAULT_URDF
         ground = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[5, 5, 0.05], physicsClientId=c)
