@@ -47,7 +47,7 @@ import numpy as np
 
 from lfd_data.geometry import (matrix_to_quat, pose_compose, pose_inverse, quat_canonical, quat_conjugate,
                                quat_exp, quat_log, quat_multiply, quat_normalize, quat_to_matrix)
-from lfd_data.model import DataError, arm_index
+from lfd_data.model import ARM_NAMES, DataError, arm_index
 
 from .kinematics import Pr2Kinematics
 from .scene import Scene, quat_yaw, yaw_quat
@@ -308,7 +308,7 @@ def _pick_and_place(st: TeacherState, arm: int, pl: _Planner, rng, home_pose, fr
         if chosen is None:
             raise TeacherError("pick_and_place: the red block at "
                                f"{np.round(red[:3], 3).tolist()} or the green block at {np.round(green[:3], 3).tolist()} "
-                               "(torso frame) is out of the left arm's reach for a grasp tilted up to "
+                               f"(torso frame) is out of the {ARM_NAMES[arm]} arm's reach for a grasp tilted up to "
                                f"{PITCHES_DEG[-1]:.0f} deg; move them closer")
         above_r, grasp, lift, above_g, place, up = chosen
         # 1. reach above the red block; 2. descend, grasp, lift (one skill in the thesis'
@@ -450,7 +450,7 @@ def scripted_demonstration(task: str, scene_state_or_sim, rng, variant: str = ""
         raise TeacherError(f"{task}: the teacher's path is out of reach at t={times[i]:.2f} s "
                            f"(tool at {np.round(poses[i, :3], 3).tolist()} in the torso frame, "
                            f"error {traj.pos_err[i] * 1000:.1f} mm / {traj.rot_err[i]:.1f} deg); "
-                           f"move the objects closer to the left arm")
+                           f"move the objects closer to the {ARM_NAMES[a]} arm")
     qs = _home_exactly(kin, a, times, traj.q, poses, steps, home_q)
     qs[0] = q0
     return [ArmMotion(arm=a, times=times, q=qs, gripper=grip, poses=poses, steps=steps)]
