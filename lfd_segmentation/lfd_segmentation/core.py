@@ -246,12 +246,16 @@ def _run_pool(tasks, jobs, emit, done_count, cancel):
         except queue_mod.Empty:
             pass
         pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
         pool.join()
         q.close()
+    except BaseException:
+        # stop the workers in the background so that a cancel returns at once
+        def _stop():
+            pool.terminate()
+            pool.join()
+            q.close()
+        threading.Thread(target=_stop, name="lfd-segmentation-pool-stop", daemon=True).start()
+        raise
     return results
 
 

@@ -107,8 +107,14 @@ def test_progress_reports_and_cancel_within_a_second():
         t0 = time.time()
         with pytest.raises(SegmentationCancelled):
             fit(seqs, SegmentationConfig(chains=2, iterations=100000, seed=0, jobs=jobs), cancel=cancel)
-        assert time.time() - t0 - (1.5 if jobs == 2 else 0.3) < 1.0
+        late = time.time() - t0 - (1.5 if jobs == 2 else 0.3)
+        assert late < 1.0, f"cancel took {late:.2f} s with {jobs} job(s)"
         timer.cancel()
+    import multiprocessing
+    deadline = time.time() + 5
+    while multiprocessing.active_children() and time.time() < deadline:
+        time.sleep(0.1)
+    assert not multiprocessing.active_children()    # the cancelled workers are gone
 
 
 def _cli(*args):
