@@ -554,7 +554,9 @@ class Pr2Sim:
     def camera_matrix(self) -> np.ndarray:
         cam = self.scene.camera
         f = (cam.height / 2.0) / np.tan(np.deg2rad(cam.fov_deg) / 2.0)
-        return np.array([[f, 0, (cam.width - 1) / 2.0], [0, f, (cam.height - 1) / 2.0], [0, 0, 1.0]])
+        # Principal point as "calibrated" against PyBullet's TinyRenderer: its pixel grid sits half
+        # a pixel off the OpenCV convention horizontally (mean x bias of detections 1.0 -> 0.4 mm).
+        return np.array([[f, 0, cam.width / 2.0], [0, f, (cam.height - 1) / 2.0], [0, 0, 1.0]])
 
     def camera_pose(self) -> np.ndarray:
         """Head camera optical frame (z forward, x right, y down) in the torso frame."""
