@@ -31,6 +31,14 @@ overlap (via-point blending, so there is no stop-and-go between steps); no pause
 between steps, the arm is only still while the gripper closes or opens. Every segment follows a
 minimum-jerk profile (Flash and Hogan 1985) in position and orientation (slerp).
 
+Reach: blocks are grasped from above; farther ones with the gripper leaning forward (up to 40 deg
+about the fingers' closing axis); the red block is placed keeping the grasp, turned onto the green
+block's yaw. The arm returns home in joint space too (7-DOF null-space drift is taken out).
+``TeacherError`` names the step and pose that is out of reach.
+
+Limits: the pen is assumed to stand upright (in its holder or held); a dropped, lying pen is not
+handled.
+
 ``from_current_state=True`` (for interactive corrections, thesis Ch. 5.3.3): the task is carried on
 from where the robot and objects are: in pick-and-place, if the red block is in the gripper the
 demonstration continues with the place; if it already sits on the green block the arm just
@@ -344,7 +352,7 @@ def _whiteboard(st: TeacherState, arm: int, pl: _Planner, rng, variant: str, fro
             raise TeacherError(f"whiteboard needs an object {need!r}; the scene has {sorted(st.object_poses)}")
     pen = st.object_poses["marker"]
     box = st.object_poses["checkbox_robot"]
-    pen_r, pen_h = st.object_sizes.get("marker", (0.011, 0.15))[:2]
+    pen_h = st.object_sizes.get("marker", (0.012, 0.15))[1]          # cylinder: (radius, height)
     transfer = dict(mean_speed=0.28, min_time=1.2, bow=0.08, bow_up=0.10)
     into_descent = (0.02, 0.08)
     held = st.held.get(arm)
