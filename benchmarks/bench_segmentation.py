@@ -50,23 +50,25 @@ def hot_loop(reps: int = 300):
     a = kernels.forward_log_marginal(LL, eta, feats, len(feats), starts)
     b = numpy_forward_log_marginal(LL, eta, feats, starts)
     assert abs(a - b) < 1e-8 * abs(b), (a, b)
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        kernels.forward_log_marginal(LL, eta, feats, len(feats), starts)
-    t_nb = (time.perf_counter() - t0) / reps
-    t0 = time.perf_counter()
-    for _ in range(max(10, reps // 10)):
-        numpy_forward_log_marginal(LL, eta, feats, starts)
-    t_np = (time.perf_counter() - t0) / max(10, reps // 10)
+    def best(fn, n, repeats=7):
+        """Best of several timed repeats (robust to other processes on a shared machine)."""
+        out = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn()
+            out.append((time.perf_counter() - t0) / n)
+        return min(out)
+
+    t_nb = best(lambda: kernels.forward_log_marginal(LL, eta, feats, len(feats), starts), reps)
+    t_np = best(lambda: numpy_forward_log_marginal(LL, eta, feats, starts), max(10, reps // 10))
     # the scaled pass used inside the shared-feature kernel (likelihoods exponentiated once per sequence)
     f = np.zeros(K, np.int64)
     f[feats] = 1
     counts = np.full(K, 3, np.int64)
     movable = np.ones(K, bool)
-    t0 = time.perf_counter()
-    for _ in range(reps // 10):
-        kernels.sample_shared_features(LL, eta, f.copy(), counts.copy(), 7, movable, starts, np.full(K, 1e9), a, False)
-    t_kernel = (time.perf_counter() - t0) / (reps // 10)
+    t_kernel = best(lambda: kernels.sample_shared_features(LL, eta, f.copy(), counts.copy(), 7, movable, starts,
+                                                           np.full(K, 1e9), a, False), reps // 10)
     return t_nb, t_np, t_kernel, K
 
 
@@ -115,7 +117,7 @@ def main() -> int:
     print(f"  chain seeds/log likelihoods: {[(c.seed % 10000, round(c.log_likelihood, 1)) for c in res.chains]}")
 
     t_nb, t_np, t_kernel, K = hot_loop()
-    print(f"HOT LOOP (forward filtering, T=250, 6 active modes): numba {1e6 * t_nb:.1f} us, plain NumPy "
+    print(f"HOT LOOP (forward filtering, T=250, 6 active modes; best of 7 repeats): numba {1e6 * t_nb:.1f} us, plain NumPy "
           f"{1e6 * t_np:.1f} us per pass -> numba is {t_np / t_nb:.0f}x faster")
     per_sweep_passes = args.demos * (K + 2)
     print(f"  per sweep ({args.demos} demos x ~{K + 2} forward passes): numba {1e3 * per_sweep_passes * t_nb:.2f} ms, "

@@ -1,5 +1,7 @@
 """The whole sampler against ground truth: the IBP prior is left invariant, synthetic data from the
 model's own generative process is recovered, a skill library is recognised, seeds reproduce."""
+import functools
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ from lfd_segmentation.sampler import Chain
 from lfd_segmentation.synthetic import generate_bp_ar_hmm
 
 
+@functools.lru_cache(maxsize=None)
 def _ibp_nonempty_rows_moments(N, alpha, n=100000, seed=0):
     """Monte Carlo of the IBP (sequential construction) conditioned on no empty row."""
     rng = np.random.default_rng(seed)
@@ -119,3 +122,27 @@ def test_library_file_errors_are_clear(tmp_path):
     bad.write_text('{"format": "something else"}')
     with pytest.raises(DataError, match="not a skill library"):
         SkillLibrary.load(str(bad))
+
+
+def test_split_merge_moves_leave_the_prior_invariant():
+    """The same prior-sampling check for the (optional) split-merge moves, run together with the
+    feature moves, the blocked mode-sequence draws and the transition-weight updates."""
+    seqs, _, _ = generate_bp_ar_hmm(T=12, features=[[0, 1], [1, 2], [0, 2]])
+    data = [design([s], 1, False) for s in seqs]
+    cfg = SegmentationConfig(ibp_mass=2.0, data_driven_birth=False, sticky_kappa=2.0, split_merge=True)
+    per, kp = [], []
+    for seed in (1, 2):
+        ch = Chain(data, 2, cfg, seed=seed)
+        for it in range(7000):
+            ch._sample_features(ignore_likelihood=True)
+            ch.LL[:] = 0.0
+            ch._sample_z()
+            ch._split_merge(ignore_likelihood=True)
+            ch._sample_eta()
+            if it >= 200:
+                per.append(ch.F.sum(1).mean())
+                kp.append(int(np.sum(ch.counts > 0)))
+        assert ch.accept["split"][0] > 100 and ch.accept["merge"][0] > 100
+    exact_per, exact_k = _ibp_nonempty_rows_moments(3, 2.0, n=60000)
+    assert np.mean(per) == pytest.approx(exact_per, abs=0.08)
+    assert np.mean(kp) == pytest.approx(exact_k, abs=0.15)
