@@ -10,6 +10,14 @@ API::
     for d in det.detect(rgb, camera_pose_in_torso):      # camera pose = optical frame in the torso frame
         d.object_id, d.marker_id, d.pose (7,) object pose in torso, d.reprojection_error (px)
         d.marker_pose (7,) marker pose in torso, d.corners (4, 2) px
+        # a Detection also unpacks as (object_id, marker_id, pose_in_torso, reprojection_error)
+    det.reset()                                          # forget the per-marker history (new scene)
+
+Pipeline: grey image, 3x3 Gaussian blur (takes the simulated sensor noise out), ArUco detection
+with AprilTag-style corner refinement (on these rendered images it is the only refinement without
+a ~2 % depth bias), IPPE-square pose per marker, camera -> torso -> object. The textures carry a
+half-cell white margin around the 6x6-cell black square; ``marker_sizes`` are the black squares.
+A detector keeps a little history per marker, so use one per camera stream (not thread-safe).
 
 A detected object's pose is the marker pose composed with the inverse of the marker's known
 offset on the object. What detection gives, the detector passes on: pixel noise from rendering and

@@ -13,7 +13,9 @@ API::
     kin.fk(arm, q) -> pose (7,) or (N, 7)          # q (7,) or (N, 7)
     kin.ik(arm, pose, q_seed, pos_tol=0.005, rot_tol_deg=2.0, max_iters=200, restarts=4)
         -> IkResult(q (7,), ok, pos_err [m], rot_err [deg])   # unpacks as (q, ok, pos_err, rot_err)
-    kin.ik_trajectory(arm, poses (N, 7), q_seed, ...) -> IkTrajectory(q (N, 7), ok (N,), pos_err (N,), rot_err (N,))
+    kin.ik_trajectory(arm, poses (N, 7), q_seed, pos_tol=0.005, rot_tol_deg=2.0, max_iters=100,
+                      refine_tol=1e-4) -> IkTrajectory(q (N, 7), ok (N,), pos_err (N,), rot_err (N,))
+                                                   # also unpacks as (q, ok, pos_err, rot_err)
     kin.torso_pose_in_base(torso_lift) -> pose (7,) of torso_lift_link in base_footprint
 
 One instance is not thread-safe (it reuses Pinocchio's data buffers): use one per thread.
