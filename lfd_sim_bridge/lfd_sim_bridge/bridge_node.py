@@ -125,7 +125,7 @@ class SimBridgeNode(Node):
         self._running = True
         self._teacher_arm: int | None = None      # the arm the teacher moves now
 
-        qos = QoSProfile(depth=100)
+        qos = QoSProfile(depth=1000)   # reliable, deep: a lagging recorder loses nothing (20 s at 50 Hz)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
         self.js_pub = self.create_publisher(JointState, "/joint_states", qos)
         self.fid_pub = self.create_publisher(ObjectPoseArray, "/fiducials", qos)

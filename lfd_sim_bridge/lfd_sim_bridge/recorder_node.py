@@ -82,7 +82,7 @@ class DemoRecorderNode(Node):
 
         topics = MutuallyExclusiveCallbackGroup()
         services = MutuallyExclusiveCallbackGroup()
-        qos = QoSProfile(depth=200)
+        qos = QoSProfile(depth=1000)   # reliable, deep: nothing is lost while this process lags
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, qos, callback_group=topics)
         self.create_subscription(ObjectPoseArray, "/fiducials", self._on_fiducials, qos, callback_group=topics)
         self.create_subscription(UInt8, "/lfd/active_arm", self._on_active_arm, qos, callback_group=topics)

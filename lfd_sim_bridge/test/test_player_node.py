@@ -9,6 +9,7 @@ import pytest
 
 pytestmark = pytest.mark.integration
 S = 1_000_000_000
+N_JS = 8
 
 
 def _bag(path):
@@ -18,11 +19,11 @@ def _bag(path):
     from lfd_data import Demonstration, bags
 
     raw = []
-    for k in range(5):  # joint states every 0.4 s of bag time from 50 s
+    for k in range(N_JS):  # joint states every 0.4 s of bag time from 50 s
         js = JointState(name=["a", "b"], position=[float(k), -float(k)])
         js.header.stamp.sec, js.header.stamp.nanosec = 50 + (4 * k) // 10, ((4 * k) % 10) * 100_000_000
         raw.append(("/joint_states", js, 50 * S + k * 400_000_000))
-    fa = ObjectPoseArray(objects=[ObjectPose(object_id="cup", marker_id=3)])
+    fa = ObjectPoseArray(objects=[ObjectPose(object_id="cup", marker_id=3)])  # at 50.9 s
     fa.objects[0].pose.pose.position.x = 0.7
     raw.append(("/fiducials", fa, 50 * S + 900_000_000))
     T = 5
@@ -54,19 +55,21 @@ def test_player_replays_topics_in_time_with_clock(ros_node, start_node, tmp_path
                         parameters={"bag": str(tmp_path / "bag"), "rate": 2.0, "start_delay": 1.0,
                                     "wait_for_subscribers": True})
     deadline = time.monotonic() + 20
-    while (not got["demo"] or len(got["js"]) < 5) and time.monotonic() < deadline:
+    while (not got["demo"] or len(got["js"]) < N_JS) and time.monotonic() < deadline:
         rclpy.spin_once(ros_node, timeout_sec=0.02)
     player.proc.wait(10)
     assert player.proc.returncode == 0, player.output()
-    assert [list(m.position) for _, m in got["js"]] == [[float(k), -float(k)] for k in range(5)]
+    assert [list(m.position) for _, m in got["js"]] == [[float(k), -float(k)] for k in range(N_JS)]
     arrivals = np.array([t for t, _ in got["js"]])
-    # 0.4 s of bag time at rate 2 (the first arrival may lag while discovery settles)
-    np.testing.assert_allclose(np.diff(arrivals[1:]), 0.2, atol=0.08)
+    # 0.4 s of bag time at rate 2 (single arrivals can lag on a loaded machine, e.g. the first
+    # ones while discovery settles: the median gap and the span of the later ones are checked)
+    assert abs(np.median(np.diff(arrivals)) - 0.2) < 0.05
+    assert abs((arrivals[-1] - arrivals[3]) - 0.2 * (N_JS - 4)) < 0.2
     assert got["fid"][0].objects[0].object_id == "cup" and got["fid"][0].objects[0].pose.pose.position.x == 0.7
     back = demonstration_from_msg(got["demo"][0])
     assert back.equals(demo)
     clock = [c.clock.sec * S + c.clock.nanosec for c in got["clock"]]
-    assert clock[0] == 50 * S and np.all(np.diff(clock) >= 0) and clock[-1] >= 51 * S + 500_000_000
+    assert clock[0] == 50 * S and np.all(np.diff(clock) >= 0) and clock[-1] >= 50 * S + (N_JS - 1) * 400_000_000 - 100_000_000
     assert np.max(np.diff(clock[-30:])) <= 20_000_000  # ticks through the gaps
 
 

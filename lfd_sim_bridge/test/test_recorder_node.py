@@ -92,6 +92,30 @@ def _ready(node, *clients):
     _wait(node, 0.7)
 
 
+def _start_when_seen(node, client, req, seconds=30.0):
+    """Start recording once the objects are seen; a request whose reply got lost is sent again
+    (then the recorder answers that it is already recording this demonstration)."""
+    import rclpy
+
+    end = time.monotonic() + seconds
+    while True:
+        fut = client.call_async(req)
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=5.0)
+        if not fut.done():
+            client.remove_pending_request(fut)
+            r = None
+        else:
+            r = fut.result()
+            if f"already recording {req.demo_id!r}" in r.message:
+                r.success = True
+            if r.success:
+                return r
+        if time.monotonic() > end:
+            assert r is not None, f"{client.srv_name} never answered"
+            return r
+        _wait(node, 0.3)
+
+
 def _wait(node, seconds):
     import rclpy
 
@@ -221,9 +245,7 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     assert call_service(ros_node, reset, ResetScene.Request(), 20).success
     req = StartRecording.Request(task_name="pick_and_place", demo_id="sim_demo_01",
                                  required_objects=["red_block", "green_block"], active_arm=0)
-    deadline = time.monotonic() + 20
-    while not (r := call_service(ros_node, start, req, 10)).success and time.monotonic() < deadline:
-        time.sleep(0.3)
+    r = _start_when_seen(ros_node, start, req)
     assert r.success, r.message
     import rclpy
 
