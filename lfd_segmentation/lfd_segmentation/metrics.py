@@ -3,7 +3,6 @@ NPBayesHMM's ``calcHammingDistance.m``; the matching by the Hungarian algorithm)
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 
 def hamming_distance(truth, estimate, match: bool = True) -> float:
@@ -17,6 +16,7 @@ def hamming_distance(truth, estimate, match: bool = True) -> float:
         return 0.0
     if not match:
         return float(np.mean(t != e))
+    from scipy.optimize import linear_sum_assignment
     ut, ti = np.unique(t, return_inverse=True)
     ue, ei = np.unique(e, return_inverse=True)
     C = np.zeros((len(ut), len(ue)))
@@ -27,6 +27,7 @@ def hamming_distance(truth, estimate, match: bool = True) -> float:
 
 def label_mapping(truth, estimate) -> dict:
     """The optimal estimate-label -> truth-label matching used by :func:`hamming_distance`."""
+    from scipy.optimize import linear_sum_assignment
     t = np.concatenate([np.asarray(x).ravel() for x in truth])
     e = np.concatenate([np.asarray(x).ravel() for x in estimate])
     ut, ti = np.unique(t, return_inverse=True)

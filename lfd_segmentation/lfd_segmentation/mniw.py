@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import multigammaln
 
 
 @dataclass
@@ -78,6 +77,7 @@ def sample_mniw(rng: np.random.Generator, Mn, Sxx, nu, Sn):
 
 def log_density(A, Sigma, Mn, Sxx, nu, Sn) -> np.ndarray:
     """log MNIW(A, Sigma; Mn, Sxx^{-1}, nu, Sn) (batched), used in the data-driven birth ratio."""
+    from scipy.special import multigammaln
     k, d, m = Mn.shape
     nu = np.asarray(nu, float)
     _, logdet_S = np.linalg.slogdet(Sn)
