@@ -52,6 +52,7 @@ def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
     from lfd_executive.dmp import CartesianDmp
     from lfd_frames import detect_frames
     from lfd_fsa import build_fsa, semantic_split
+    from lfd_fsa.sequencing import MIN_EXEMPLAR_LENGTH
     from lfd_segmentation import SegmentationCancelled, SegmentationConfig, segment_demonstrations
 
     config = config or LearningConfig()
@@ -110,8 +111,8 @@ def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
     for seg in segmentation.segments():
         d = by_id[seg.demo_id]
         sl = slice(seg.start, seg.end + 1)
-        if seg.length < 3:
-            continue  # too short for a DMP; the FSA never picks such an exemplar (see lfd_fsa)
+        if seg.length < MIN_EXEMPLAR_LENGTH:
+            continue  # too short for a DMP; the sequencers skip such exemplars (lfd_fsa)
         dmp = CartesianDmp.fit(d.times[sl] - d.times[seg.start], d.ee_pose(seg.arm)[sl], d.gripper(seg.arm)[sl], **dmp_kwargs)
         dmps[exemplar_key(seg)] = dmp.to_dict()
     check_cancel()

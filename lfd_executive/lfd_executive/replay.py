@@ -225,9 +225,14 @@ class TaskReplayer:
         exemplar = self.sequencer.choose_exemplar(node, observation)
         seg = exemplar.segment
         key = exemplar_key(seg)
-        if key not in self.model.dmps:
-            raise DataError(f"exemplar {key} of node {node} has no DMP (segment too short?)")
         goal, goal_gripper = shifted_goal(self.model, exemplar, observation)
+        if key not in self.model.dmps:
+            # Every exemplar of this node is shorter than a DMP can be learned from (a blip of a
+            # step or two between two real skills): nothing to execute, go on to the successor.
+            return PrimitiveRecord(node=node, exemplar=key, coordinate_frame=seg.coordinate_frame or FRAME_NONE,
+                                   arm=seg.arm, planned_goal=[float(x) for x in goal], planned_gripper=goal_gripper,
+                                   plan_points=0, success=True,
+                                   detail=f"skipped: its exemplars ({seg.length} steps) are too short for a DMP")
         demo_duration = float(self.model.dmps[key].get("demo_duration", 0.0) or 0.0)
         max_time = max(3.0, 3.0 * demo_duration)
         plan = self.planner.plan(self.model.dmps[key], seg.arm, observation.ee_pose(seg.arm), observation.gripper(seg.arm),

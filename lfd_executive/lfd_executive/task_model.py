@@ -109,7 +109,10 @@ class TaskModel:
         segmentation.check_matches(demos)
         frames = _read_json(root / files["frames"], what="frame decisions").get("decisions", [])
         dmps = _read_json(root / files["dmps"], what="DMPs").get("dmps", {})
-        missing = [exemplar_key(s) for s in segmentation.segments() if exemplar_key(s) not in dmps]
+        from lfd_fsa.sequencing import MIN_EXEMPLAR_LENGTH
+
+        missing = [exemplar_key(s) for s in segmentation.segments()
+                   if s.length >= MIN_EXEMPLAR_LENGTH and exemplar_key(s) not in dmps]
         if missing:
             raise DataError(f"dmps.json lacks the DMPs of segments {missing[:3]}{'...' if len(missing) > 3 else ''}: the model files do not match")
         return cls(
