@@ -247,7 +247,7 @@ class SimBridgeNode(Node):
             if self._busy is not None:
                 return self._busy
             self._busy = what
-            self._stop_event.clear()
+            self._stop_event = threading.Event()   # a fresh one: an earlier stop does not carry over
             return None
 
     def _release(self) -> None:
@@ -272,15 +272,16 @@ class SimBridgeNode(Node):
             self.get_logger().error(f"{ARM_NAMES[arm]} arm command refused: busy with {self._busy}")
             self._status(arm, ExecutionStatus.ABORTED, f"busy with {self._busy}")
             return
+        with self._busy_lock:
+            self._stop_event = stop = threading.Event()
         with self._lock:
             self.sim.set_trajectory(arm, times, q)
         self._sequence += 1
         self._status(arm, ExecutionStatus.EXECUTING, f"{len(times)} points, {times[-1]:.2f} s")
         seq = self._sequence
-        threading.Thread(target=self._report_when_done, args=(arm, seq), daemon=True).start()
+        threading.Thread(target=self._report_when_done, args=(arm, seq, stop), daemon=True).start()
 
-    def _report_when_done(self, arm: int, seq: int) -> None:
-        stop = self._stop_event
+    def _report_when_done(self, arm: int, seq: int, stop: threading.Event) -> None:
         ok = self._sim_time_wait(lambda: not self.sim.trajectory_active(arm), stop)
         if seq == self._sequence:
             self._status(arm, ExecutionStatus.SUCCEEDED if ok else ExecutionStatus.STOPPED, "done" if ok else "stopped")

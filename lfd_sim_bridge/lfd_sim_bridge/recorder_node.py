@@ -13,7 +13,7 @@ and ``/lfd/active_arm`` (std_msgs/UInt8). Services:
   until the object is seen again): a crash of this process leaves a readable bag that
   ``lfd bag repair`` completes.
 - ``/lfd/stop_recording`` (lfd_msgs/srv/StopRecording): takes the messages the robot sent before
-  the call that are still queued (until one sent later arrives; at most 2 s), then builds the
+  the call that are still queued (until a joint state sent later arrives; at most 10 s), then builds the
   processed demonstration with
   :func:`lfd_sim_bridge.recording.build_demonstration` (FK of both arms, resampled to
   ``rate_hz``, smoothed with ``smoothing``, last observed object poses, active arm and its
@@ -101,20 +101,25 @@ class DemoRecorderNode(Node):
             self.get_logger().error(f"cannot write {topic} to {self._writer.path}: {exc}")
         return t
 
-    def _after_stop(self, info) -> bool:
-        """True for a message sent after /lfd/stop_recording was called (it belongs to no demo)."""
+    def _after_stop(self, info, joint_state: bool = False) -> bool:
+        """True for a message sent after /lfd/stop_recording was called (it belongs to no demo).
+
+        The first such joint state ends the drain: every joint state sent before it (same
+        topic, in order) has been taken. Other topics arrive in their own order and do not.
+        """
         stop = self._session.get("stop_wall_ns")
         if stop is None:
             return False
         if info.get("source_timestamp", 0) > stop:
-            self._session["drained"].set()
+            if joint_state:
+                self._session["drained"].set()
             return True
         return False
 
     def _on_joint_state(self, msg: JointState, info) -> None:
         t = time_from_msg(msg.header.stamp)
         with self._lock:
-            if self._session is not None and self._after_stop(info):
+            if self._session is not None and self._after_stop(info, joint_state=True):
                 return
             self._latest_js_ns = t
             if self._session is None:
@@ -240,7 +245,7 @@ class DemoRecorderNode(Node):
         if session is None:
             response.message = "not recording"
             return response
-        session["drained"].wait(timeout=2.0)
+        session["drained"].wait(timeout=10.0)
         with self._lock:
             writer = self._writer
             self._session, self._writer = None, None

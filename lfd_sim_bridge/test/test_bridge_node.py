@@ -188,6 +188,15 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     _collect(ros_node, 0.5, None)
     np.testing.assert_allclose(q_now(left), q_held, atol=0.01)
 
+    # after a stop, the next command runs and completes (the stop does not carry over)
+    status.clear()
+    pub.publish(_traj(left, q_held + np.array([0.1, 0, 0, 0, 0, 0, 0]), 0.5, q_held))
+    deadline = time.monotonic() + 20
+    while not any(s.state in (ExecutionStatus.SUCCEEDED, ExecutionStatus.STOPPED) for s in status) \
+            and time.monotonic() < deadline:
+        rclpy.spin_once(ros_node, timeout_sec=0.05)
+    assert [s.state for s in status][-1] == ExecutionStatus.SUCCEEDED, status
+
     # 5. bad input is refused with a clear answer
     bad = _traj(left[:6], q0[:6], 1.0)
     fut = client.send_goal_async(ExecuteTrajectory.Goal(arm=0, trajectory=bad))

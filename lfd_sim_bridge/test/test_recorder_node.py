@@ -166,7 +166,13 @@ def test_recorder_services_refusals_and_bag_contents(ros_node, start_node, tmp_p
         robot.paused = True   # no robot time passes between start and stop
         _wait(ros_node, 0.2)
         assert call_service(ros_node, start, short, 10).success
-        bad = call_service(ros_node, stop, StopRecording.Request(), 30)
+        import rclpy
+
+        fut = stop.call_async(StopRecording.Request())
+        _wait(ros_node, 0.3)
+        robot.paused = False   # the next joint state, sent after the stop, ends the drain
+        rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=30)
+        bad = fut.result()
         assert not bad.success and "pp_short" in bad.message and "no joint states" in bad.message, bad.message
         assert (tmp_path / "pp_short" / "metadata.yaml").exists()
     finally:
