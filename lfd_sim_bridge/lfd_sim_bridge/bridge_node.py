@@ -124,6 +124,8 @@ class SimBridgeNode(Node):
         self._sequence = 0
         self._running = True
         self._teacher_arm: int | None = None      # the arm the teacher moves now
+        self._stop_count = 0                        # /lfd/stop calls so far
+        self._accepted: dict[bytes, int] = {}       # goal id -> stop count when it was accepted
 
         qos = QoSProfile(depth=1000)   # reliable, deep: a lagging recorder loses nothing (20 s at 50 Hz)
         self.clock_pub = self.create_publisher(Clock, "/clock", 10)
@@ -147,6 +149,7 @@ class SimBridgeNode(Node):
         self.create_service(RunTeacher, "/lfd/run_teacher", self._on_run_teacher, callback_group=long_running)
         self._action = ActionServer(self, ExecuteTrajectory, "/lfd/execute_trajectory", self._execute_goal,
                                     goal_callback=self._accept_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+                                    handle_accepted_callback=self._on_goal_accepted,
                                     callback_group=long_running)
 
         self._thread = threading.Thread(target=self._physics_loop, name="physics", daemon=True)
@@ -236,7 +239,8 @@ class SimBridgeNode(Node):
                 return False
             with self._lock:
                 if done():
-                    return True
+                    # a stop holds the arm, which also ends its trajectory: that is no success
+                    return not stop.is_set()
             time.sleep(poll)
         return False
 
@@ -294,6 +298,7 @@ class SimBridgeNode(Node):
             self.sim.set_gripper_target(arm, float(msg.position))
 
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response):
+        self._stop_count += 1
         self._stop_event.set()
         with self._lock:
             self.sim.hold()
@@ -391,6 +396,10 @@ class SimBridgeNode(Node):
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
+    def _on_goal_accepted(self, goal_handle) -> None:
+        self._accepted[bytes(goal_handle.goal_id.uuid)] = self._stop_count
+        goal_handle.execute()
+
     def _final_state(self) -> JointState:
         with self._lock:
             msg = JointState(name=list(self.sim.joint_names) + list(GRIPPER_JOINTS),
@@ -409,6 +418,13 @@ class SimBridgeNode(Node):
             result.final_state = self._final_state()
             return result
         try:
+            if self._accepted.pop(bytes(goal_handle.goal_id.uuid), self._stop_count) != self._stop_count:
+                # /lfd/stop came between acceptance and execution: it stops this goal too
+                self._status(arm, ExecutionStatus.STOPPED, "stopped before it started")
+                goal_handle.abort()
+                result.message = "stopped"
+                result.final_state = self._final_state()
+                return result
             times, q = trajectory_arrays(goal.trajectory, self.sim.arm_joint_names(arm))
             gripper = np.asarray(goal.gripper_positions, float) if len(goal.gripper_positions) else None
             if gripper is not None and gripper.shape != times.shape:
@@ -441,7 +457,7 @@ class SimBridgeNode(Node):
                 if frac - last_fb >= 0.05 or not active:
                     goal_handle.publish_feedback(ExecuteTrajectory.Feedback(fraction=float(frac)))
                     last_fb = frac
-                if not active:
+                if not active and not stop.is_set():  # (a stop also ends the trajectory: loop once more)
                     break
                 time.sleep(0.005)
             self._status(arm, ExecutionStatus.SUCCEEDED, "done")
