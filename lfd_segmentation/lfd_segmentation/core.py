@@ -226,11 +226,16 @@ def _run_pool(tasks, jobs, emit, done_count, cancel):
         while pending:
             if cancel is not None and cancel.is_set():
                 raise SegmentationCancelled("segmentation cancelled")
-            try:
-                while True:
-                    emit(*q.get(timeout=0.05))
-            except queue_mod.Empty:
-                pass
+            # forward progress for at most 50 ms, then look at cancel and results again
+            deadline = time.monotonic() + 0.05
+            while True:
+                try:
+                    item = q.get(timeout=max(0.0, deadline - time.monotonic()))
+                except queue_mod.Empty:
+                    break
+                emit(*item)
+                if time.monotonic() >= deadline:
+                    break
             still = []
             for a in pending:
                 if a.ready():

@@ -580,3 +580,50 @@ def log_mode_sequence_prior(z, starts, feats, n_slots, gamma, kappa):
             rs += n[j, k]
         out += math.lgamma(tot) - math.lgamma(tot + rs)
     return out
+
+
+# -- small scatter / gather helpers of the transition-weight updates ---------------------------
+
+@nb.njit(**_JIT)
+def refresh_inactive(eta, idx, f, G):
+    """eta[idx[a], idx[b]] = G[a, b] wherever not both idx[a] and idx[b] are features of the sequence."""
+    n = idx.shape[0]
+    for a in range(n):
+        ka = idx[a]
+        for b in range(n):
+            kb = idx[b]
+            if not (f[ka] and f[kb]):
+                eta[ka, kb] = G[a, b]
+
+
+@nb.njit(**_JIT)
+def set_block(eta, feats, block):
+    nf = feats.shape[0]
+    for a in range(nf):
+        for b in range(nf):
+            eta[feats[a], feats[b]] = block[a, b]
+
+
+@nb.njit(**_JIT)
+def eta_log_statistics(eta, F):
+    """Sums of log eta over the active blocks of every sequence: (off-diagonal sum, count, diagonal sum, count)."""
+    N, K = F.shape
+    s_off = 0.0
+    s_diag = 0.0
+    n_off = 0
+    n_diag = 0
+    for i in range(N):
+        for j in range(K):
+            if not F[i, j]:
+                continue
+            for k in range(K):
+                if not F[i, k]:
+                    continue
+                v = math.log(eta[i, j, k])
+                if j == k:
+                    s_diag += v
+                    n_diag += 1
+                else:
+                    s_off += v
+                    n_off += 1
+    return s_off, n_off, s_diag, n_diag

@@ -214,16 +214,13 @@ class Chain:
     def _refresh_inactive_eta(self, i: int, extra: int) -> None:
         """Entries of eta_i outside its active block are marginalised out: draw afresh from the prior
         those a proposal of this sweep can reach (rows/columns of alive features and of ``extra``)."""
-        feats = self._feats(i)
         idx = np.flatnonzero(self.alive)
         if extra >= 0 and not self.alive[extra]:
             idx = np.append(idx, extra)
         n = len(idx)
-        fresh = self.rng.gamma(self.gamma, 1.0, size=(n, n))
-        fresh[np.diag_indices(n)] = self.rng.gamma(self.gamma + self.kappa, 1.0, size=n)
-        keep = self.eta[i][np.ix_(feats, feats)]
-        self.eta[i][np.ix_(idx, idx)] = fresh
-        self.eta[i][np.ix_(feats, feats)] = keep
+        G = self.rng.gamma(self.gamma, 1.0, size=(n, n))
+        G[np.diag_indices(n)] = self.rng.gamma(self.gamma + self.kappa, 1.0, size=n)
+        kernels.refresh_inactive(self.eta[i], idx.astype(np.int64), self.F[i], G)
 
     def _set_theta(self, rows: np.ndarray, A: np.ndarray, Sigma: np.ndarray) -> None:
         rows = np.asarray(rows, np.int64)
@@ -506,7 +503,7 @@ class Chain:
             G = self.rng.gamma(shape)
             pi = G / G.sum(axis=1, keepdims=True)
             tot = self.rng.gamma(nf * self.gamma + self.kappa, 1.0, size=nf)
-            self.eta[i][np.ix_(feats, feats)] = pi * tot[:, None]
+            kernels.set_block(self.eta[i], feats, pi * tot[:, None])
 
     def _sample_theta(self) -> None:
         rows = np.flatnonzero(self.alive & ~self.frozen)
@@ -532,16 +529,7 @@ class Chain:
         H = float(np.sum(1.0 / np.arange(1, self.n_objects + 1)))
         self.alpha = float(self.rng.gamma(a + kplus, 1.0 / (b + H)))
         # gamma, kappa | active eta: random-walk MH in log space
-        s_off = s_diag = 0.0
-        n_off = n_diag = 0
-        for i in range(self.N):
-            feats = self._feats(i)
-            E = np.log(self.eta[i][np.ix_(feats, feats)])
-            dg = np.trace(E)
-            s_diag += dg
-            s_off += E.sum() - dg
-            n_diag += len(feats)
-            n_off += len(feats) * (len(feats) - 1)
+        s_off, n_off, s_diag, n_diag = kernels.eta_log_statistics(self.eta, self.F)
         (ag, bg), (ak, bk) = cfg.transition_gamma_prior, cfg.sticky_kappa_prior
 
         def logp(g, k):

@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -101,13 +102,17 @@ def test_progress_reports_and_cancel_within_a_second():
     assert seen[-1].fraction == pytest.approx(1.0) and all(p.num_modes > 0 for p in seen)
     for jobs in (1, 2):
         cancel = threading.Event()
-        timer = threading.Timer(1.5 if jobs == 2 else 0.3, cancel.set)
+        set_at = []
+
+        def fire():
+            set_at.append(time.monotonic())
+            cancel.set()
+
+        timer = threading.Timer(1.5 if jobs == 2 else 0.3, fire)
         timer.start()
-        import time
-        t0 = time.time()
         with pytest.raises(SegmentationCancelled):
             fit(seqs, SegmentationConfig(chains=2, iterations=100000, seed=0, jobs=jobs), cancel=cancel)
-        late = time.time() - t0 - (1.5 if jobs == 2 else 0.3)
+        late = time.monotonic() - set_at[0]
         assert late < 1.0, f"cancel took {late:.2f} s with {jobs} job(s)"
         timer.cancel()
     import multiprocessing

@@ -30,7 +30,7 @@ def test_service_action_progress_cancel_and_busy(ros_node, start_node, tmp_path)
     from lfd_msgs.msg import Progress
     from lfd_msgs.srv import SegmentDemonstrations
 
-    node = start_node("lfd_segmentation", "segmentation_node", parameters={"chains": 2, "iterations": 40, "jobs": 1})
+    node = start_node("lfd_segmentation", "segmentation_node", parameters={"chains": 2, "iterations": 40, "jobs": 2})
     node.wait_for(ros_node, services=["/lfd/segment"], actions=["/lfd/segment"])
     progress = []
     ros_node.create_subscription(Progress, "/lfd/segmentation/progress", progress.append, 100)
@@ -75,7 +75,7 @@ def test_service_action_progress_cancel_and_busy(ros_node, start_node, tmp_path)
     ac = ActionClient(ros_node, Segment, "/lfd/segment")
     assert ac.wait_for_server(timeout_sec=10)
     feedback = []
-    goal = Segment.Goal(demonstrations=[demonstration_to_msg(d) for d in demos], chains=1, iterations=100000, seed=3)
+    goal = Segment.Goal(demonstrations=[demonstration_to_msg(d) for d in demos], chains=2, iterations=100000, seed=3)
     fut = ac.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback.progress))
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     handle = fut.result()
