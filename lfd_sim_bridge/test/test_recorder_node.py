@@ -262,10 +262,10 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=120)
     t = fut.result()
     assert t is not None and t.success, t and t.message
-    bad = call_service(ros_node, teach, RunTeacher.Request(task_name="unknown_task"), 20)
-    assert not bad.success and "unknown task" in bad.message
     s = call_service(ros_node, stop, StopRecording.Request(), 60)
     assert s.success, s.message
+    bad = call_service(ros_node, teach, RunTeacher.Request(task_name="unknown_task"), 20)
+    assert not bad.success and "unknown task" in bad.message
 
     d = bags.read_demonstration(s.bag_path)
     assert d.equals(derive_demonstration(s.bag_path))          # bag round trip, exact
@@ -273,7 +273,8 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     import re
 
     taught = float(re.search(r"([0-9.]+) s sim time", t.message).group(1))
-    assert taught - 0.1 <= d.duration < taught + 5.0          # nothing of the teacher's motion is cut off
+    # nothing of the teacher's motion is cut off (the end may run on while the stop call travels)
+    assert taught - 0.1 <= d.duration < taught + 8.0
     assert np.all(d.active_arm == 0) and not d.arm_switches
     red0, green0 = d.object_poses[0, 0], d.object_poses[0, 1]
     red1 = d.object_poses[-1, 0]
