@@ -33,7 +33,10 @@ ROOT = pathlib.Path(os.environ.get("LFD_ROOT") or pathlib.Path(__file__).resolve
 DATA = pathlib.Path(__file__).resolve().parent / "data"
 TASKS = {
     "pick_and_place": {"bags": "bags/pick_and_place", "scene": "pick_and_place", "configurations": DATA / "pick_and_place_novel.yaml"},
-    "whiteboard": {"bags": "bags/whiteboard", "scene": "whiteboard", "configurations": DATA / "whiteboard_novel.yaml"},
+    # fiducial_hz 10 (default 5): the bridge publishes /fiducials/ground_truth at the fiducial rate, and
+    # at 5 Hz a pen stroke of the X (about 0.5 s on the board) has only 2-3 samples; 10 Hz gives 4-6.
+    "whiteboard": {"bags": "bags/whiteboard", "scene": "whiteboard", "configurations": DATA / "whiteboard_novel.yaml",
+                   "bridge": {"fiducial_hz": 10.0}},
 }
 
 
@@ -55,7 +58,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 class Graph:
     """The node processes of one run, and an rclpy node of this process to talk to them."""
 
-    def __init__(self, out: pathlib.Path, scene: str, gui: bool) -> None:
+    def __init__(self, out: pathlib.Path, scene: str, gui: bool, bridge: dict | None = None) -> None:
         import rclpy
 
         from lfd_executive.processes import NodeProcess
@@ -67,7 +70,7 @@ class Graph:
         self.node = rclpy.create_node("lfd_demo")
         start = lambda pkg, exe, **params: NodeProcess(pkg, exe, parameters=params, log_dir=self.log_dir, cwd=str(out))  # noqa: E731
         self.procs = [
-            start("lfd_sim_bridge", "sim_bridge_node", scene=scene, gui=gui),
+            start("lfd_sim_bridge", "sim_bridge_node", scene=scene, gui=gui, **(bridge or {})),
             start("lfd_sim_bridge", "demo_recorder_node", bag_dir=str(out / "corrections")),
             start("lfd_executive", "dmp_planner_node"),
             start("lfd_executive", "learning_node"),
@@ -102,7 +105,11 @@ class Graph:
 
 
 class GroundTruth:
-    """The simulator's ground-truth object poses (/fiducials/ground_truth), for judging trials."""
+    """The simulator's ground-truth object poses (/fiducials/ground_truth), for judging trials.
+
+    While ``trace`` is a list (``start_trace()``), every message is appended to it as
+    (sim time of its stamp, {object_id: pose}): the whiteboard judge needs the pen's path.
+    """
 
     def __init__(self, node) -> None:
         from lfd_msgs.msg import ObjectPoseArray
@@ -111,12 +118,22 @@ class GroundTruth:
 
         self.poses: dict[str, np.ndarray] = {}
         self.stamp = 0.0
-        self._sub = node.create_subscription(ObjectPoseArray, "/fiducials/ground_truth", self._on_msg, 10)
+        self.trace: list | None = None
+        self._sub = node.create_subscription(ObjectPoseArray, "/fiducials/ground_truth", self._on_msg, 1000)
         self._pose_from_msg = pose_from_msg
 
     def _on_msg(self, msg) -> None:
         self.poses = {o.object_id: self._pose_from_msg(o.pose.pose) for o in msg.objects}
         self.stamp = time.monotonic()
+        if self.trace is not None:
+            self.trace.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec, self.poses))
+
+    def start_trace(self) -> None:
+        self.trace = []
+
+    def stop_trace(self) -> list:
+        trace, self.trace = self.trace or [], None
+        return trace
 
     def fresh(self, node, settle: float = 1.0) -> dict[str, np.ndarray]:
         import rclpy
@@ -180,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     print(f"lfd demo: task {args.task}, method {args.method}, seed {args.seed}, {len(configurations)} configurations; "
           f"output {out}", flush=True)
-    graph = Graph(out, base_scene.name, args.gui)
+    graph = Graph(out, base_scene.name, args.gui, task.get("bridge"))
     try:
         # -- learn ----------------------------------------------------------------------------
         if args.model:
@@ -223,10 +240,18 @@ def run(args: argparse.Namespace) -> int:
                 trials.append(trial)
                 continue
             t0 = time.monotonic()
+            truth.start_trace()
             res = graph.call(Replay, "/lfd/replay", Replay.Request(model_dir=str(model_dir), method=args.method,
                                                                    timeout=args.timeout), timeout=args.timeout + 60)
             poses = truth.fresh(graph.node, settle=1.0)
-            judged, detail = judge_pick_and_place(scene, poses) if args.task == "pick_and_place" else (False, "no judge")
+            trace = truth.stop_trace()
+            if args.task == "whiteboard":
+                from lfd_executive.whiteboard import judge_whiteboard
+
+                judged, detail = judge_whiteboard(scene, trace)
+                detail += f" [{len(trace)} ground-truth samples]"
+            else:
+                judged, detail = judge_pick_and_place(scene, poses)
             success = bool(res.success and judged)
             trial.update(success=success, status="success" if success else "failure",
                          detail=(detail if res.success else f"replay: {res.message}; {detail}"),
