@@ -20,6 +20,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from lfd_msgs.action import Segment
 from lfd_msgs.msg import Progress
@@ -105,10 +106,16 @@ class SegmentationNode(Node):
                            total_iterations=int(p.total_iterations), log_likelihood=float(p.log_likelihood),
                            num_motion_categories=int(p.num_modes), fraction=float(p.fraction),
                            message=f"chain {p.chain + 1}/{p.total_chains}, sweep {p.iteration}/{p.total_iterations}")
-            msg.header.stamp = self.get_clock().now().to_msg()
-            self._progress_pub.publish(msg)
-            if feedback is not None:
-                feedback(msg)
+            if not rclpy.ok():      # shutting down (Ctrl-C): stop the work, publish nothing
+                self._cancel.set()
+                return
+            try:
+                msg.header.stamp = self.get_clock().now().to_msg()
+                self._progress_pub.publish(msg)
+                if feedback is not None:
+                    feedback(msg)
+            except Exception:      # the context went away between the check and the publish
+                self._cancel.set()
 
         try:
             cfg = self._config(request)
@@ -124,8 +131,9 @@ class SegmentationNode(Node):
             dt = time.monotonic() - t0
             done = Progress(task="segment", stage="done", fraction=1.0, num_motion_categories=seg.num_motion_categories,
                             log_likelihood=float(seg.log_likelihood), message=f"done in {dt:.1f} s")
-            done.header.stamp = self.get_clock().now().to_msg()
-            self._progress_pub.publish(done)
+            if rclpy.ok():
+                done.header.stamp = self.get_clock().now().to_msg()
+                self._progress_pub.publish(done)
             msg = (f"segmented {len(demos)} demonstration(s): {seg.num_motion_categories} motion categories, "
                    f"{len(seg.segments())} segments, log likelihood {seg.log_likelihood:.2f}, seed {seg.seed}, "
                    f"{cfg.chains} chains x {cfg.iterations} sweeps in {dt:.1f} s")
@@ -134,9 +142,13 @@ class SegmentationNode(Node):
         except SegmentationCancelled:
             return False, "segmentation cancelled", None
         except DataError as exc:
+            if not rclpy.ok():
+                return False, str(exc), None
             self.get_logger().warning(f"segmentation refused: {exc}")
             return False, str(exc), None
         except Exception as exc:  # never let the node die on a request
+            if not rclpy.ok():
+                return False, "shutting down", None
             self.get_logger().error(f"segmentation failed: {exc!r}")
             return False, f"segmentation failed: {exc!r}", None
 
@@ -178,29 +190,44 @@ class SegmentationNode(Node):
         finally:
             self._goal_lock_held = False
             self._busy.release()
+        if not ok and message == "segmentation cancelled" and not goal_handle.is_cancel_requested:
+            message = "segmentation stopped: the node is shutting down"
         out = Segment.Result(success=ok, message=message)
         if result is not None:
             out.result = result
-        if goal_handle.is_cancel_requested or (not ok and message == "segmentation cancelled"):
-            goal_handle.canceled()
-        elif ok:
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
+        if not rclpy.ok():
+            return out             # shutting down: no goal state can be published any more
+        try:
+            if goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+            elif ok:
+                goal_handle.succeed()
+            else:
+                goal_handle.abort()
+        except Exception as exc:   # the context went away while finishing
+            if rclpy.ok():
+                raise
+            self.get_logger().debug(f"goal not finished, shutting down: {exc!r}")
         return out
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
+    # Ctrl-C arrives as KeyboardInterrupt while the context is still valid, so a running
+    # segmentation is cancelled and its goal finished (canceled) before the node goes away.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = SegmentationNode()
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     try:
-        executor.spin()
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)   # returns to Python regularly, so Ctrl-C is seen
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         node._cancel.set()
+        # let a running segmentation notice the cancel and return before the node goes away
+        if node._busy.acquire(timeout=3.0):
+            node._busy.release()
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         if rclpy.ok():

@@ -105,3 +105,42 @@ def test_service_action_progress_cancel_and_busy(ros_node, start_node, tmp_path)
     rclpy.spin_until_future_complete(ros_node, rfut, timeout_sec=60)
     assert rfut.result().status == GoalStatus.STATUS_SUCCEEDED and rfut.result().result.success
     assert node.alive()
+
+
+def test_ctrl_c_while_segmenting_stops_cleanly(ros_node, start_node):
+    """SIGINT during a long segmentation with worker processes: exit 0 within a few seconds, no
+    traceback or error in the log, and no worker process left behind."""
+    import os
+
+    import rclpy
+    from rclpy.action import ActionClient
+
+    from lfd_data.conversions import demonstration_to_msg
+    from lfd_msgs.action import Segment
+
+    node = start_node("lfd_segmentation", "segmentation_node", parameters={"jobs": 2})
+    node.wait_for(ros_node, actions=["/lfd/segment"])
+    ac = ActionClient(ros_node, Segment, "/lfd/segment")
+    assert ac.wait_for_server(timeout_sec=10)
+    demos, _ = pick_and_place_demos(2)
+    feedback = []
+    fut = ac.send_goal_async(Segment.Goal(demonstrations=[demonstration_to_msg(d) for d in demos], chains=4,
+                                          iterations=100000, seed=0), feedback_callback=feedback.append)
+    rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
+    assert fut.result().accepted
+    assert _spin_until(ros_node, lambda: len(feedback) >= 2, 30)
+    t0 = time.monotonic()
+    code = node.stop()
+    assert time.monotonic() - t0 < 5.0
+    assert code in (0, -2, 130), code
+    log = node.output()
+    assert "Traceback" not in log and "[ERROR]" not in log, log
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(node.proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    with pytest.raises(ProcessLookupError):
+        os.killpg(node.proc.pid, 0)      # nothing of the node's process group is left
