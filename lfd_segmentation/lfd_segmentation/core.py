@@ -409,7 +409,10 @@ def segment_demonstrations(demos: list[Demonstration], config: SegmentationConfi
     out_demos, chains, models = [], [], []
     total_ll, num_modes, best_chain = 0.0, 0, 0
     for (arm, members), problem, res in zip(per_arm, problems, results):
+        first_new = next_label
         fr, next_label = finish(problem, res, next_label)
+        fr.model["label_offset"] = first_new            # this arm's new categories are first_new, first_new + 1, ...
+        fr.model["labels"] = [m["label"] for m in fr.model["modes"]]
         for (demo, _, idx), lab_chunks in zip(members, fr.labels):
             labels = np.full(demo.num_steps, -1, np.int64)
             for ix, lab in zip(idx, lab_chunks):

@@ -47,6 +47,8 @@ def test_per_arm_segmentation_with_forced_breaks_and_unique_labels():
         assert rd.segments[0].start == T1          # the break at the arm switch
     m = seg.model
     assert [a["arm"] for a in m["arms"]] == ["left", "right"]
+    assert set(m["arms"][0]["labels"]) == left and set(m["arms"][1]["labels"]) == right
+    assert m["arms"][0]["label_offset"] == 0 and m["arms"][1]["label_offset"] == min(right)
     assert len(seg.chains) == 2
     json.dumps(seg.to_json_dict())                 # JSON-able, model included
     lib = SkillLibrary.from_segmentation(seg)
