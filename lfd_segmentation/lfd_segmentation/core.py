@@ -24,8 +24,8 @@ from lfd_data import (ARM_LEFT, ARM_NAMES, ARM_RIGHT, ChainSummary, DataError, D
                       segments_from_labels)
 from lfd_data.geometry import quat_make_continuous
 from lfd_segmentation.config import SegmentationConfig
-from lfd_segmentation.preprocess import (Preprocessing, SequenceData, check_sequences, design, fit_preprocessing,
-                                         labels_for_chunks, smooth)
+from lfd_segmentation.preprocess import (Preprocessing, check_sequences, design, fit_preprocessing, labels_for_chunks,
+                                         smooth)
 from lfd_segmentation.sampler import ChainResult, FrozenModes, SegmentationCancelled, run_chain
 
 MODEL_FORMAT = "lfd.bp_ar_hmm"
@@ -437,4 +437,4 @@ def segment_demonstrations(demos: list[Demonstration], config: SegmentationConfi
 
 
 __all__ = ["SegmentationProgress", "SegmentationCancelled", "FitResult", "fit", "segment_demonstrations",
-           "prepare", "run_problems", "finish", "chain_seeds", "arm_chunks", "ARM_RIGHT"]
+           "prepare", "run_problems", "finish", "chain_seeds", "arm_chunks"]
