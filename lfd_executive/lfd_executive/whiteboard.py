@@ -53,7 +53,7 @@ class BoardGeometry:
 
     @classmethod
     def from_scene(cls, scene) -> "BoardGeometry":
-        ids = scene.object_ids if isinstance(scene.object_ids, list) else scene.object_ids()
+        ids = list(scene.object_ids)
         for need in (PEN, BOARD):
             if need not in ids:
                 raise DataError(f"whiteboard judge: the scene has no object {need!r} (it has {sorted(ids)})")
