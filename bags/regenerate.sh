@@ -1,19 +1,21 @@
 #!/usr/bin/env bash
 # Regenerates the shipped demonstration bags with the simulated PR2 and its scripted teacher
 # (object poses from ArUco detection of the head camera's images). Bags are never overwritten:
-# move the old ones away first. Takes about 6-10 minutes on 2 cores.
+# move the old ones away first, or give another output folder: bags/regenerate.sh /tmp/newbags
+# Takes about 5 minutes on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 LFD=.venv/bin/lfd
+OUT="${1:-bags}"
 # Pick and place (thesis Fig. 4.1): 4 configurations, then configuration 1 again at higher speed.
 $LFD record --task pick_and_place --configurations bags/pick_and_place/configurations.yaml \
-    --out bags/pick_and_place --prefix pp --seed 1
+    --out "$OUT/pick_and_place" --prefix pp --seed 1
 $LFD record --task pick_and_place --configurations bags/pick_and_place/configurations.yaml --select 1 \
-    --variant fast --out bags/pick_and_place --prefix pp --index-start 5 --seed 1
+    --variant fast --out "$OUT/pick_and_place" --prefix pp --index-start 5 --seed 1
 # Whiteboard survey (thesis Ch. 4.5.3): 2 demonstrations in each of 3 configurations, plus one of
 # the different task that shares its first skills (lift the marker over the head).
 $LFD record --task whiteboard --configurations bags/whiteboard/configurations.yaml --repeat 2 \
-    --out bags/whiteboard --prefix wb --seed 11
+    --out "$OUT/whiteboard" --prefix wb --seed 11
 $LFD record --task whiteboard --configurations bags/whiteboard/configurations.yaml --select 1 \
-    --variant over_head --out bags/whiteboard --prefix wb --index-start 7 --seed 11
-$LFD bag check bags/pick_and_place bags/whiteboard
+    --variant over_head --out "$OUT/whiteboard" --prefix wb --index-start 7 --seed 11
+$LFD bag check "$OUT/pick_and_place" "$OUT/whiteboard"
