@@ -195,3 +195,31 @@ def test_info_and_check_report_on_bags(tmp_path, capsys):
     assert bag_cli.check([tmp_path / "a"]) == 1
     assert "also in" in capsys.readouterr().out
     assert bag_cli.info(tmp_path / "missing") == 1
+
+
+def test_shipped_bags_are_complete_small_and_readable_everywhere():
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.rosbag2 import Reader
+
+    from lfd_sim_bridge import bag_cli
+
+    expected = [f"pick_and_place/pp_{k:02d}" for k in range(1, 6)] + [f"whiteboard/wb_{k:02d}" for k in range(1, 8)]
+    paths = [ROOT / "bags" / e for e in expected]
+    assert all(p.is_dir() for p in paths), [str(p) for p in paths if not p.is_dir()]
+    assert bag_cli.check([ROOT / "bags" / "pick_and_place", ROOT / "bags" / "whiteboard"]) == 0
+    store = bags.typestore()
+    for p in paths:
+        assert sum(f.stat().st_size for f in p.iterdir()) < 2_000_000
+        with Reader(p) as reader:   # rosbags' own reader and deserializer
+            topics = {c.topic for c in reader.connections}
+            assert {"/joint_states", "/fiducials", bags.DEMONSTRATION_TOPIC} <= topics
+            for conn, _, raw in reader.messages():
+                store.deserialize_cdr(raw, conn.msgtype)
+        with open(p / f"{p.name}.mcap", "rb") as f:   # mcap + mcap-ros2-support
+            demo = [m.decoded_message for m in make_reader(f, decoder_factories=[DecoderFactory()])
+                    .iter_decoded_messages(topics=[bags.DEMONSTRATION_TOPIC])]
+        assert len(demo) == 1 and demo[0].demo_id == p.name and demo[0].rate_hz == 10.0
+    demos = bags.load_demonstrations([ROOT / "bags" / "pick_and_place", ROOT / "bags" / "whiteboard"])
+    assert [d.demo_id for d in demos] == [pathlib.Path(e).name for e in expected]
+    assert [d.task_name for d in demos] == ["pick_and_place"] * 5 + ["whiteboard"] * 7
