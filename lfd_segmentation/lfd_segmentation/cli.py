@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
         seg.save(args.out)
         if args.save_library:
-            SkillLibrary.from_segmentation(seg).save(args.save_library)
+            SkillLibrary.from_segmentation(seg).merged_with(library).save(args.save_library)
         if args.plot:
             from lfd_segmentation.plot import plot_segmentation
             plot_segmentation(plot_items, args.plot, title=f"BP-AR-HMM segmentation (seed {cfg.seed}, "

@@ -306,6 +306,10 @@ def finish(problem: Problem, results: list[ChainResult], next_label: int) -> tup
     for si, z in enumerate(br.z):
         for lab in {mapping[int(k)] for k in z}:
             usage[lab] = usage.get(lab, 0) + 1
+    if problem.frozen is not None:   # a library mode's count includes the library's own sequences
+        for lab, c in zip(problem.frozen.ids, problem.frozen.counts):
+            if lab in usage:
+                usage[lab] += int(c)
     modes = []
     for k, lab in sorted(mapping.items(), key=lambda kv: kv[1]):
         A = np.asarray(br.A[k])

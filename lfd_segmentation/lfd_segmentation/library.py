@@ -96,6 +96,25 @@ class SkillLibrary:
     def from_fit(cls, fit_result, arm: int = 0) -> "SkillLibrary":
         return cls({arm: ArmLibrary.from_model(arm, fit_result.model)})
 
+    def merged_with(self, older: "SkillLibrary | None") -> "SkillLibrary":
+        """This library plus the modes of ``older`` it lacks (modes of a library the new run was
+        given but did not use), so re-saving after a recognition run loses no skill."""
+        if older is None:
+            return self
+        arms = dict(self.arms)
+        for arm, old in older.arms.items():
+            new = arms.get(arm)
+            if new is None:
+                arms[arm] = old
+                continue
+            missing = [i for i, l in enumerate(old.labels) if l not in new.labels]
+            if missing:
+                arms[arm] = ArmLibrary(arm, new.dimension, new.ar_order, new.affine, new.preprocessing,
+                                       list(new.labels) + [old.labels[i] for i in missing],
+                                       np.concatenate([new.A, old.A[missing]]), np.concatenate([new.Sigma, old.Sigma[missing]]),
+                                       np.concatenate([new.counts, old.counts[missing]]), new.n_objects)
+        return SkillLibrary(arms)
+
     def to_dict(self) -> dict:
         return {"format": LIBRARY_FORMAT, "version": LIBRARY_VERSION,
                 "arms": {ARM_NAMES[a]: e.to_dict() for a, e in sorted(self.arms.items())}}

@@ -125,7 +125,7 @@ class SegmentationNode(Node):
             seg = segment_demonstrations(demos, cfg, library=library, progress=progress, cancel=self._cancel)
             if request.save_library_path:
                 try:
-                    SkillLibrary.from_segmentation(seg).save(request.save_library_path)
+                    SkillLibrary.from_segmentation(seg).merged_with(library).save(request.save_library_path)
                 except OSError as exc:
                     raise DataError(f"cannot write skill library {request.save_library_path}: {exc}") from exc
             dt = time.monotonic() - t0

@@ -110,6 +110,11 @@ def test_library_modes_are_recognised_in_a_new_sequence(tmp_path):
     expected = np.array([to_lib[t] for t in new_truth[0]])
     assert hamming_distance([expected], res.sequence_labels, match=False) <= 0.10
     assert all(m["from_library"] for m in res.model["modes"] if m["num_steps"] > 15)
+    # re-saving after recognition keeps the library's unused skills
+    merged = SkillLibrary.from_fit(res).merged_with(lib)
+    assert set(lib.labels()) <= set(merged.labels())
+    merged.save(str(tmp_path / "lib2.json"))
+    assert SkillLibrary.load(str(tmp_path / "lib2.json")).labels() == merged.labels()
 
 
 def test_library_file_errors_are_clear(tmp_path):
