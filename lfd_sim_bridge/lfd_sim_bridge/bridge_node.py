@@ -40,6 +40,7 @@ detections had 0.16-1.8 px while every good one had <= 0.17 px at the scenes' 64
 """
 from __future__ import annotations
 
+import sys
 import threading
 import time
 
@@ -482,20 +483,21 @@ class SimBridgeNode(Node):
 
 def main(args=None) -> None:
     rclpy.init(args=args)
-    node = None
     try:
         node = SimBridgeNode()
+    except (DataError, ValueError, RuntimeError, OSError) as exc:  # bad parameters: say why, exit 1
+        print(f"sim_bridge_node: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(1)
+    try:
         executor = MultiThreadedExecutor(num_threads=4)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except DataError as exc:
-        print(f"sim_bridge_node: {exc}")
     finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
+        node.shutdown()
+        node.destroy_node()
         rclpy.try_shutdown()
 
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import pathlib
 import re
+import sys
 import threading
 import time
 
@@ -294,20 +295,21 @@ class DemoRecorderNode(Node):
 
 def main(args=None) -> None:
     rclpy.init(args=args)
-    node = None
     try:
         node = DemoRecorderNode()
+    except (DataError, ValueError, RuntimeError, OSError) as exc:  # bad parameters: say why, exit 1
+        print(f"demo_recorder_node: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(1)
+    try:
         executor = MultiThreadedExecutor(num_threads=3)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except DataError as exc:
-        print(f"demo_recorder_node: {exc}")
     finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
+        node.shutdown()
+        node.destroy_node()
         rclpy.try_shutdown()
 
 

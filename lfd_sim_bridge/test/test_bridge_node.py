@@ -233,3 +233,12 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     assert not r.success and "unicorn" in r.message
     r = call_service(ros_node, reset, ResetScene.Request(scene="/no/such/scene.yaml"), 10)
     assert not r.success and "scene.yaml" in r.message
+
+
+def test_bad_parameters_stop_the_node_with_a_clear_message(start_node):
+    bridge = start_node("lfd_sim_bridge", "sim_bridge_node", parameters={"scene": "no_such_scene"})
+    bridge.proc.wait(30)
+    assert bridge.proc.returncode == 1 and "no_such_scene" in bridge.output()
+    rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"smoothing": "kalman"})
+    rec.proc.wait(30)
+    assert rec.proc.returncode == 1 and "kalman" in rec.output()
