@@ -46,7 +46,7 @@ def test_lfd_demo_learns_from_the_bags_and_succeeds_in_5_novel_configurations(de
     assert report is not None, proc.stderr[-3000:]
     for key in ("task", "method", "trials", "successes", "trials_total"):
         assert key in report
-    assert report["task"] == "pick_and_place" and report["method"] == "fsa-split" and report["trials_total"] == 5
+    assert report["task"] == "pick_and_place" and report["method"] == "fixed-order" and report["trials_total"] == 5
     failed = [(t["configuration"], t["detail"]) for t in report["trials"] if not t["success"]]
     assert report["successes"] == 5, failed
     assert proc.returncode == 0

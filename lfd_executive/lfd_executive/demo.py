@@ -11,6 +11,11 @@ ground truth, and writes ``report.md`` (figures + trial table) and ``report.json
 - whiteboard success: an X drawn inside the "robot" checkbox and in no other checkbox
   (the marker tip's contacts with the board, from the simulator).
 
+The default sequencer is the one the thesis used for these two tasks (Ch. 4.5: Algorithm 4, the
+segment order of the demonstration nearest the current configuration, among those with a
+coordinate frame for every segment); ``--method fsa-split|fsa-basic|asm`` replays with the FSA of
+Ch. 5 (what the executive node does by default) or the associative-skill-memory baseline instead.
+
 Configurations out of the robot's reach are reported as ``unreachable`` (not counted as
 successes, not hidden). The seed is reported; the same seed gives the same learned model.
 """
@@ -43,8 +48,9 @@ TASKS = {
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="demo_out", help="output directory (report, model, logs); default demo_out")
     p.add_argument("--task", choices=sorted(TASKS), default="pick_and_place")
-    p.add_argument("--method", default="fsa-split", choices=["fsa-split", "fsa-basic", "asm", "fixed-order"],
-                   help="sequencing method (thesis Table 5.1 compares them)")
+    p.add_argument("--method", default="fixed-order", choices=["fixed-order", "fsa-split", "fsa-basic", "asm"],
+                   help="sequencing method: default fixed-order, thesis Algorithm 4, the method of its pick-and-place "
+                        "and whiteboard experiments (Ch. 4.5); the FSA methods of Ch. 5 and the ASM baseline for comparison")
     p.add_argument("--configurations", metavar="FILE.yaml", help="trial configurations (scene format); default: 5 novel ones")
     p.add_argument("--bags", nargs="+", help="demonstration bags to learn from (default: the shipped ones of the task)")
     p.add_argument("--model", help="replay an existing model directory instead of learning")

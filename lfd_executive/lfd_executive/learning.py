@@ -26,7 +26,7 @@ class LearningConfig:
     frame_threshold: float = 0.0     # metres (<= 0: lfd_frames' default)
     dmp_basis: str = "fourier"
     dmp_num_bases: int = 0           # 0: the DMP's default
-    extra: dict = field(default_factory=dict)
+    segmentation: dict = field(default_factory=dict)   # further SegmentationConfig fields (e.g. sigma_scale)
 
 
 @dataclass
@@ -74,8 +74,8 @@ def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
             raise LearningCancelled("learning cancelled")
 
     # 1. segmentation (the bulk of the time: 0..0.8 of the progress)
-    seg_config = SegmentationConfig(chains=config.chains, iterations=config.iterations, seed=config.seed,
-                                    **({"jobs": config.jobs} if config.jobs else {}))
+    seg_config = SegmentationConfig(**{**config.segmentation, "chains": config.chains, "iterations": config.iterations,
+                                       "seed": config.seed, **({"jobs": config.jobs} if config.jobs else {})})
 
     done_per_chain: dict[int, int] = {}
 

@@ -90,20 +90,21 @@ class JointPlan:
     grippers: np.ndarray     # (N,)
 
 
-GRIP_SQUEEZE = 0.01   # m: how much further than demonstrated a closing gripper is commanded
+CLOSING = 0.005   # m below the skill's starting opening: the plan is closing the gripper
 
 
-def gripper_commands(grippers: np.ndarray, squeeze: float = GRIP_SQUEEZE) -> np.ndarray:
+def gripper_commands(grippers: np.ndarray) -> np.ndarray:
     """Gripper targets for a planned gripper opening profile.
 
     Demonstrations record the measured opening, so a closing skill ends at the width where the
-    fingers met the object; commanding exactly that width leaves no grip force. Like the PR2
-    gripper action (a position plus a maximum effort), wherever the plan is closing the gripper
-    (below its starting opening) the target is ``squeeze`` further closed than planned.
+    fingers met the object; commanding exactly that width leaves no grip force (measured: the
+    24 mm pen slips and tilts, the grasp assist never engages). Like the PR2 gripper action (a
+    position plus a maximum effort) and like the teacher's own joystick command, wherever the
+    plan closes the gripper (more than CLOSING below its starting opening) the target is fully
+    closed and the fingers stop on the object; elsewhere it is the planned opening.
     """
     g = np.asarray(grippers, float).copy()
-    closing = g < g[0] - 0.5 * squeeze
-    g[closing] = np.maximum(0.0, g[closing] - squeeze)
+    g[g < g[0] - CLOSING] = 0.0
     return g
 
 

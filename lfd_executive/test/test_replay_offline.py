@@ -17,7 +17,10 @@ DEMO_CONFIGS = [
     ({"red_block": {"position": [0.60, 0.32]}, "green_block": {"position": [0.65, 0.05]}}, ""),
     ({"red_block": {"position": [0.55, 0.22], "yaw_deg": 20}, "green_block": {"position": [0.70, 0.12], "yaw_deg": -15}}, ""),
     ({"red_block": {"position": [0.66, 0.36], "yaw_deg": -25}, "green_block": {"position": [0.60, -0.02], "yaw_deg": 10}}, ""),
-    ({"red_block": {"position": [0.60, 0.32]}, "green_block": {"position": [0.65, 0.05]}}, "fast"),
+    # the fast demonstration in a configuration of its own: two demonstrations in the same
+    # configuration make every frame agree for them, so a blended home segment can cluster in
+    # the red block's frame instead of the torso's (a true answer of thesis 4.4.3, not the one tested here)
+    ({"red_block": {"position": [0.53, 0.30], "yaw_deg": 35}, "green_block": {"position": [0.72, -0.05], "yaw_deg": 30}}, "fast"),
 ]
 NOVEL = [
     {"red_block": {"position": [0.58, 0.27], "yaw_deg": 10}, "green_block": {"position": [0.68, 0.00]}},

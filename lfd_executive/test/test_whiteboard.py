@@ -253,22 +253,16 @@ def test_reach_and_draw_share_a_category_and_are_split_by_frame(model):
 
 class TracingRobot(SimRobot):
     """SimRobot that also records the ground-truth object poses (torso frame) at 10 Hz while it moves,
-    like lfd demo's /fiducials/ground_truth subscription.
+    like lfd demo's /fiducials/ground_truth subscription; it executes the executive's own joint plans
+    and gripper commands (replay.joint_plan)."""
 
-    ``grip="executive"`` executes the executive's gripper commands (replay.joint_plan); ``grip="closed"``
-    commands the gripper fully closed wherever they close it (as the teacher does): the simulator's
-    grasp assist then holds the pen (see the xfail below).
-    """
-
-    def __init__(self, sim, kinematics, object_ids, trace: list, grip: str = "executive") -> None:
+    def __init__(self, sim, kinematics, object_ids, trace: list) -> None:
         super().__init__(sim, kinematics, object_ids)
-        self.trace, self.grip = trace, grip
+        self.trace = trace
 
     def execute_plan(self, arm, plan, cancel):
         jp = joint_plan(self.kinematics, arm, plan, self.sim.arm_positions(arm))
-        grippers = jp.grippers.copy()
-        if self.grip == "closed":
-            grippers[grippers < grippers[0] - 0.005] = 0.0
+        grippers = jp.grippers
         count = [0]
 
         def log(s):
@@ -280,15 +274,8 @@ class TracingRobot(SimRobot):
         return (True, "") if done else (False, "interrupted")
 
 
-GRASP_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    "replay.gripper_commands closes the gripper to the demonstrated opening minus GRIP_SQUEEZE (1 cm): on the "
-    "24 mm pen the simulator's grasp assist never engages (held_object None, the fingers close to ~11.6 mm), "
-    "the pen slips down ~12 mm in the hand and tilts up to 26 deg against the board, so the X is not drawn"))
-
-
-@pytest.mark.parametrize("method,grip", [("fsa-split", "closed"), ("fixed-order", "closed"),
-                                         pytest.param("fsa-split", "executive", marks=GRASP_XFAIL)])
-def test_replay_in_a_novel_configuration_draws_the_x_in_the_robot_box(world, survey_model, method, grip):
+@pytest.mark.parametrize("method", ["fsa-split", "fixed-order"])
+def test_replay_in_a_novel_configuration_draws_the_x_in_the_robot_box(world, survey_model, method):
     """Novel configuration 2 of whiteboard_novel.yaml. (In novel configurations 1 and 3 the first stroke
     of the X lands 6-13 mm beyond the box: the draw exemplar also holds the transfer from the lift to
     the box, and the DMP's start offset (pen holder) still deforms its first stroke; see the report.)"""
@@ -303,7 +290,7 @@ def test_replay_in_a_novel_configuration_draws_the_x_in_the_robot_box(world, sur
     sim.reset(trial)
     trace = [(sim.time, sim.object_poses())]
     model = survey_model
-    result = TaskReplayer(model, TracingRobot(sim, kin, model.object_ids, trace, grip=grip), method=method).run(timeout=120)
+    result = TaskReplayer(model, TracingRobot(sim, kin, model.object_ids, trace), method=method).run(timeout=120)
     assert result.success, result.message
     frames = [r.coordinate_frame for r in result.executed]
     assert frames == ["marker_holder", "marker_holder", "checkbox_robot"], frames

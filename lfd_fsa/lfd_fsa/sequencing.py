@@ -73,7 +73,8 @@ class Sequencer(ABC):
         """The exemplar of ``node`` whose first observation is nearest ``observation`` (thesis Ch. 5.3.3).
 
         Only exemplars of at least ``min_exemplar_length`` steps are candidates, unless the node has
-        none that long. Returns the exemplar and its scaled distance.
+        none that long; among them, those with an identified coordinate frame, unless none has one.
+        Returns the exemplar and its scaled distance.
         """
         if node in (START, END):
             raise DataError(f"{node} has no exemplars")
@@ -83,6 +84,11 @@ class Sequencer(ABC):
                 raise DataError(f"node {node} has no exemplars")
             long_enough = [m for m in members if m.length >= self.min_exemplar_length]
             members = long_enough or members
+            # Thesis 4.4.4 replays only demonstrations with an identified frame for every segment
+            # "so that the task will generalize properly": an exemplar whose frame is 'none'
+            # cannot be shifted to a new configuration, so it is chosen only if none has a frame.
+            framed = [m for m in members if m.coordinate_frame not in NO_FRAME]
+            members = framed or members
             X = np.array([m.first_observation.feature_vector(self.fsa.object_ids) for m in members])
             self._choosers[node] = (members, NearestNeighborClassifier().fit(X, [str(i) for i in range(len(members))]))
         members, nn = self._choosers[node]
