@@ -56,9 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     if not argv:
         parser.print_help()
         return 0
+    if argv[0] == "test":  # everything after "test" belongs to pytest, options included
+        return _run_tests(argparse.Namespace(pytest_args=argv[1:]))
     ns, rest = parser.parse_known_args(argv[:1])
-    if getattr(ns, "func", None) is not None:
-        return parser.parse_args(argv).func(parser.parse_args(argv))
     if getattr(ns, "module", None) is None:
         parser.parse_args(argv)  # prints usage / help and exits
         return 0
