@@ -125,12 +125,12 @@ def _joint_speed(node, duration: float = 0.5) -> float:
     return max(speeds)
 
 
-def _replay_async(node, model_dir: str = ""):
+def _replay_async(node, model_dir: str = "", method: str = ""):
     from lfd_msgs.srv import Replay
 
     client = node.create_client(Replay, "/lfd/replay")
     assert client.wait_for_service(timeout_sec=10)
-    return client.call_async(Replay.Request(model_dir=model_dir, timeout=180.0))
+    return client.call_async(Replay.Request(model_dir=model_dir, method=method, timeout=180.0))
 
 
 def _wait_progress(node, count: int, timeout: float = 60.0) -> list:
@@ -244,9 +244,10 @@ def test_bad_input_fails_the_trial_with_a_clear_reason_and_the_graph_keeps_runni
     rclpy.spin_until_future_complete(node, f := _replay_async(node, str(tmp_path / "no_such_model")), timeout_sec=30)
     assert not f.result().success and "model.json" in f.result().message, f.result().message
 
-    # in view of the head camera, out of the left arm's reach
+    # in view of the head camera, out of the left arm's reach (Algorithm 4: every goal is shifted
+    # by an identified frame, so the first reach aims at the red block)
     _reset(node, {"red_block": {"position": [0.95, 0.0]}, "green_block": {"position": [0.65, 0.05]}})
-    rclpy.spin_until_future_complete(node, f := _replay_async(node, str(model)), timeout_sec=200)
+    rclpy.spin_until_future_complete(node, f := _replay_async(node, str(model), "fixed-order"), timeout_sec=200)
     assert not f.result().success and "unreachable" in f.result().message, f.result().message
 
     # within reach, out of the head camera's view
