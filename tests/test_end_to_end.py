@@ -255,3 +255,20 @@ def test_bad_input_fails_the_trial_with_a_clear_reason_and_the_graph_keeps_runni
     rclpy.spin_until_future_complete(node, f := _replay_async(node, str(model)), timeout_sec=60)
     assert not f.result().success and "missing from view" in f.result().message, f.result().message
     assert all(p.alive() for p in procs), [p.executable for p in procs if not p.alive()]
+
+
+def test_user_configurations_report_unreachable_ones_as_such(demo_run, tmp_path):
+    """`lfd demo --configurations FILE.yaml`: a configuration out of reach is reported, not hidden
+    or counted as a success; a reachable one is replayed (with the model lfd demo learned)."""
+    out = demo_run[0]
+    cfg = tmp_path / "configs.yaml"
+    cfg.write_text("scene: pick_and_place\nconfigurations:\n"
+                   "  - red_block: {position: [0.95, 0.0]}\n    green_block: {position: [0.65, 0.05]}\n"
+                   "  - red_block: {position: [0.61, 0.29], yaw_deg: -5}\n    green_block: {position: [0.67, 0.02], yaw_deg: 8}\n")
+    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--model", str(out / "model"), "--configurations",
+                           str(cfg), "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=600)
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    assert [t["status"] for t in report["trials"]] == ["unreachable", "success"], report["trials"]
+    assert "out of the left arm's reach" in report["trials"][0]["detail"]
+    assert report["successes"] == 1 and report["trials_total"] == 2 and report["unreachable"] == 1
+    assert proc.returncode == 3, "not every trial succeeded: the exit status says so"
