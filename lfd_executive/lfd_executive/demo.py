@@ -17,7 +17,8 @@ coordinate frame for every segment); ``--method fsa-split|fsa-basic|asm`` replay
 Ch. 5 (what the executive node does by default) or the associative-skill-memory baseline instead.
 
 Configurations out of the robot's reach are reported as ``unreachable`` (not counted as
-successes, not hidden). The seed is reported; the same seed gives the same learned model.
+successes, not hidden). The seed is reported; the same seed gives the same learned model. Exit
+status: 0 when every trial succeeded, 3 when some did not, 1 on an error before the trials.
 """
 from __future__ import annotations
 
