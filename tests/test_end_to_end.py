@@ -16,11 +16,8 @@ import os
 import pathlib
 import shutil
 import subprocess
-import sys
-import threading
 import time
 
-import numpy as np
 import pytest
 
 from harness import ROOT, call_service

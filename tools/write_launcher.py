@@ -1,5 +1,4 @@
 """Write ``.venv/bin/lfd``: the project's command line, applying the workspace overlay itself."""
-import os
 import pathlib
 import sys
 

@@ -40,7 +40,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from lfd_data import ARM_NAMES, DataError, Observation
+from lfd_data import DataError, Observation
 from lfd_data.conversions import duration_to_msg, pose_from_msg, pose_to_msg
 
 from lfd_executive.replay import METHODS, PrimitiveRecord, TaskReplayer, Unreachable, joint_plan, observation_from_joints
