@@ -8,12 +8,14 @@ and ``/lfd/active_arm`` (std_msgs/UInt8). Services:
   request's ``required_objects``, else the ``required_objects`` parameter) has been seen on
   ``/fiducials``; refused too if the bag exists (never overwritten) or the demo id was used.
   Opens a :class:`lfd_data.bags.JournalBagWriter` and writes, as they arrive, every raw
-  ``/joint_states``, ``/fiducials`` and ``/lfd/active_arm`` message (plus, first, the latest
+  ``/joint_states`` message sent after the call (and the latest one sent before it: the
+  demonstration's first step), every ``/fiducials`` and ``/lfd/active_arm`` message (plus, first, the latest
   ``/fiducials`` sighting of each object from before the start, which the demonstration uses
   until the object is seen again): a crash of this process leaves a readable bag that
   ``lfd bag repair`` completes.
 - ``/lfd/stop_recording`` (lfd_msgs/srv/StopRecording): takes the messages the robot sent before
-  the call that are still queued (until a joint state sent later arrives; at most 10 s), then builds the
+  the call that are still queued (until a joint state, and a ``/fiducials`` message, sent later
+  arrives, or none sent before the call arrived for 3 s, resp. 1 s), then builds the
   processed demonstration with
   :func:`lfd_sim_bridge.recording.build_demonstration` (FK of both arms, resampled to
   ``rate_hz``, smoothed with ``smoothing``, last observed object poses, active arm and its
@@ -23,8 +25,11 @@ and ``/lfd/active_arm`` (std_msgs/UInt8). Services:
 
 Time: everything is stamped in the robot's clock, taken from the messages themselves (joint
 state and fiducial header stamps: sim time with the sim bridge); bag time = header stamp, and
-for the header-less ``/lfd/active_arm`` the stamp of the latest joint state. The recording spans
-the latest joint state at start to the latest at stop.
+for the header-less ``/lfd/active_arm`` the stamp of the latest joint state sent before it.
+The recording spans the latest joint state *sent* before the start call to the latest one sent
+before the stop call (told apart by the DDS source timestamps), not the latest one this process
+happened to have taken from its queue: a recorder that lags behind the robot (a loaded machine)
+still records exactly the demonstration, it only answers the stop later.
 
 Parameters: ``bag_dir`` (where generated bag paths go), ``rate_hz`` (10), ``smoothing``
 ("savgol" | "moving_average" | "none"), ``required_objects`` (string list),
@@ -35,6 +40,8 @@ this, e.g. from before a scene reset, counts as not seen).
 """
 from __future__ import annotations
 
+import bisect
+import collections
 import pathlib
 import re
 import sys
@@ -44,9 +51,10 @@ import time
 import numpy as np
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt8
 
@@ -55,6 +63,10 @@ from lfd_data.conversions import time_from_msg
 from lfd_msgs.msg import ObjectPoseArray
 from lfd_msgs.srv import StartRecording, StopRecording
 from lfd_sim_bridge import recording as rec
+
+
+DRAIN_IDLE_S = 3.0   # stop: give up draining when no joint state sent before the call arrived for this long
+FIDUCIAL_DRAIN_IDLE_S = 1.0   # the same for /fiducials (5-10 Hz; a robot may send none when it sees nothing)
 
 
 class DemoRecorderNode(Node):
@@ -74,16 +86,19 @@ class DemoRecorderNode(Node):
 
         self._lock = threading.Lock()
         self._latest_js_ns: int | None = None
+        self._latest_js_msg: JointState | None = None
         self._sightings: dict[str, tuple[int, object]] = {}   # object id -> (stamp, ObjectPose) before/while recording
         self._writer: bags.JournalBagWriter | None = None
         self._session: dict | None = None
         self._used_ids: set[str] = set()
         self._last_bag_ns = 0
         self._last_raw_js_ns = -(2**62)
+        self._js_sent: collections.deque = collections.deque(maxlen=2000)  # (source wall ns, stamp) of recent joint states
 
         topics = MutuallyExclusiveCallbackGroup()
         services = MutuallyExclusiveCallbackGroup()
-        qos = QoSProfile(depth=1000)   # reliable, deep: nothing is lost while this process lags
+        # reliable, deep (200 s of joint states at 50 Hz): nothing is lost while this process lags
+        qos = QoSProfile(depth=10000)
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, qos, callback_group=topics)
         self.create_subscription(ObjectPoseArray, "/fiducials", self._on_fiducials, qos, callback_group=topics)
         self.create_subscription(UInt8, "/lfd/active_arm", self._on_active_arm, qos, callback_group=topics)
@@ -117,14 +132,52 @@ class DemoRecorderNode(Node):
             return True
         return False
 
+    def _before_start(self, info) -> bool:
+        """True for a message sent before /lfd/start_recording was called (still queued here)."""
+        return info.get("source_timestamp", 0) <= self._session["start_wall_ns"]
+
+    def _robot_time_at(self, wall_ns: int) -> int | None:
+        """Stamp of the latest joint state sent at or before ``wall_ns`` (None: none taken yet)."""
+        i = bisect.bisect_right(self._js_sent, (wall_ns, 2**63))
+        return self._js_sent[i - 1][1] if i else None
+
+    def _flush_arm_events(self, upto_wall_ns: int) -> None:
+        pending = self._session["pending_arms"]
+        while pending and pending[0][0] <= upto_wall_ns:
+            sent, msg = pending.pop(0)
+            t = self._robot_time_at(sent)
+            t = self._bag_write("/lfd/active_arm", msg, t if t is not None else self._session["start_ns"])
+            self._session["arms"].append(t, int(msg.data))
+
     def _on_joint_state(self, msg: JointState, info) -> None:
         t = time_from_msg(msg.header.stamp)
+        sent = int(info.get("source_timestamp", 0))
         with self._lock:
             if self._session is not None and self._after_stop(info, joint_state=True):
                 return
-            self._latest_js_ns = t
+            self._latest_js_ns, self._latest_js_msg = t, msg
+            if not self._js_sent or sent >= self._js_sent[-1][0]:
+                self._js_sent.append((sent, t))
             if self._session is None:
                 return
+            self._session["last_js_mono"] = time.monotonic()
+            if self._before_start(info):
+                # sent before the start call: the recording starts at this robot time, and this
+                # joint state is the first one of the demonstration if one sent later follows
+                if t >= self._session["start_ns"]:
+                    self._session["start_ns"], self._session["anchor"] = t, msg
+                return
+            if not self._session["started"]:
+                self._session["started"] = True
+                self._writer.set_custom("lfd.start_ns", str(self._session["start_ns"]))
+                anchor = self._session["anchor"]
+                if anchor is not None:
+                    try:
+                        self._session["joints"].append(self._session["start_ns"], anchor.name, anchor.position)
+                        self._last_raw_js_ns = self._session["start_ns"]
+                        self._bag_write("/joint_states", anchor, self._session["start_ns"])
+                    except DataError as exc:
+                        self.get_logger().warning(f"ignoring a joint state: {exc}", throttle_duration_sec=5.0)
             try:
                 self._session["joints"].append(t, msg.name, msg.position)
             except DataError as exc:
@@ -133,30 +186,41 @@ class DemoRecorderNode(Node):
             if self.raw_joint_state_hz <= 0 or t - self._last_raw_js_ns >= 1e9 / self.raw_joint_state_hz - 1e5:
                 self._last_raw_js_ns = t
                 self._bag_write("/joint_states", msg, t)
+            self._flush_arm_events(sent)
 
     def _on_fiducials(self, msg: ObjectPoseArray, info) -> None:
         t = time_from_msg(msg.header.stamp)
         with self._lock:
             for o in msg.objects:
                 self._sightings[o.object_id] = (t, o)
-            if self._session is None or self._after_stop(info):
+            if self._session is None:
                 return
+            if self._session.get("stop_wall_ns") is not None and info.get("source_timestamp", 0) > self._session["stop_wall_ns"]:
+                self._session["fiducials_drained"].set()
+                return
+            self._session["last_fid_mono"] = time.monotonic()
             for o in msg.objects:
                 p = o.pose.pose
                 self._session["fiducials"].append(t, o.object_id, o.marker_id, [
                     p.position.x, p.position.y, p.position.z, p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w])
-            self._bag_write("/fiducials", msg, t)
+            # Bag time: the header stamp, but not ahead of the joint states taken so far (this
+            # queue may run ahead of theirs), so that bag time stays the robot time of the joint
+            # states, which times the active-arm events.
+            self._bag_write("/fiducials", msg, min(t, self._latest_js_ns) if self._latest_js_ns is not None else t)
 
     def _on_active_arm(self, msg: UInt8, info) -> None:
         with self._lock:
-            if self._session is None or self._after_stop(info):
+            if self._session is None or self._after_stop(info) or self._before_start(info):
                 return
             if msg.data not in (0, 1):
                 self.get_logger().warning(f"ignoring active arm {msg.data} (expected 0=left or 1=right)")
                 return
-            # The event's time is its bag time (the header-less message is re-read that way).
-            t = self._bag_write("/lfd/active_arm", msg, self._latest_js_ns or 0)
-            self._session["arms"].append(t, int(msg.data))
+            # The event's time is the stamp of the latest joint state sent before it, written as
+            # its bag time (the header-less message is re-read that way); the joint states may
+            # still be queued here, so the event waits for the first joint state sent after it.
+            self._session["pending_arms"].append((int(info.get("source_timestamp", 0)), msg))
+            if self._js_sent and self._js_sent[-1][0] >= self._session["pending_arms"][-1][0]:
+                self._flush_arm_events(self._js_sent[-1][0])
 
     # -- services ---------------------------------------------------------------------------
     def _new_demo_id(self, task: str) -> str:
@@ -214,6 +278,8 @@ class DemoRecorderNode(Node):
             self._last_bag_ns = 0
             self._last_raw_js_ns = -(2**62)
             session = {"demo_id": demo_id, "task": request.task_name, "start_ns": start_ns, "object_ids": object_ids,
+                       "start_wall_ns": time.time_ns(), "started": False, "pending_arms": [], "anchor": self._latest_js_msg,
+                       "last_js_mono": time.monotonic(),
                        "initial_arm": int(request.active_arm), "is_correction": bool(request.is_correction),
                        "joints": rec.JointLog(), "fiducials": rec.FiducialLog(), "arms": rec.ArmLog(), "path": path}
             # The latest sighting of every object so far goes in first (header keeps its stamp).
@@ -234,23 +300,54 @@ class DemoRecorderNode(Node):
             self.get_logger().info(response.message)
             return response
 
-    def _stop(self, request: StopRecording.Request, response: StopRecording.Response):
+    async def _stop(self, request: StopRecording.Request, response: StopRecording.Response):
+        """Drain, build and close in a worker thread; the executor goes on taking the messages."""
+        done = Future(executor=self.executor)
+        done.add_done_callback(lambda _: None)   # its scheduling wakes the executor to resume this
+
+        def work() -> None:
+            try:
+                done.set_result(self._finish_recording(request, response))
+            except BaseException as exc:  # noqa: BLE001 (handed to the executor, which logs it)
+                done.set_exception(exc)
+
+        threading.Thread(target=work, name="stop_recording", daemon=True).start()
+        return await done
+
+    def _finish_recording(self, request: StopRecording.Request, response: StopRecording.Response):
         # Everything the robot sent before this call belongs to the demonstration, also what is
-        # still queued: keep taking messages until one sent after now arrives (or 2 s pass).
+        # still queued: keep taking messages until a joint state sent after now arrives (or no
+        # joint state sent before now arrived for DRAIN_IDLE_S: the robot stopped publishing).
         with self._lock:
             session = self._session
+            if session is not None and session.get("stop_wall_ns") is not None:
+                response.success = False
+                response.message = f"already stopping {session['demo_id']!r}; wait for that answer"
+                return response
             if session is not None:
                 session["stop_wall_ns"] = time.time_ns()
                 session["drained"] = threading.Event()
+                session["fiducials_drained"] = threading.Event()
         response.success = False
         if session is None:
             response.message = "not recording"
             return response
-        session["drained"].wait(timeout=10.0)
+        while not session["drained"].wait(timeout=0.2):
+            with self._lock:
+                idle = time.monotonic() - session["last_js_mono"]
+            if idle > DRAIN_IDLE_S:
+                break
+        # The object poses sent before the call, queued separately, are taken too.
+        while not session["fiducials_drained"].wait(timeout=0.1):
+            with self._lock:
+                idle = time.monotonic() - session.get("last_fid_mono", 0.0)
+            if idle > FIDUCIAL_DRAIN_IDLE_S:
+                break
         with self._lock:
+            self._flush_arm_events(session["stop_wall_ns"])
             writer = self._writer
             self._session, self._writer = None, None
-            end_ns = self._latest_js_ns
+            end_ns = self._latest_js_ns if session["started"] else session["start_ns"]
         response.bag_path, response.demo_id = str(session["path"]), session["demo_id"]
         try:
             demo = rec.build_demonstration(
@@ -302,7 +399,10 @@ def main(args=None) -> None:
         rclpy.try_shutdown()
         sys.exit(1)
     try:
-        executor = MultiThreadedExecutor(num_threads=3)
+        # One thread: rclpy's MultiThreadedExecutor spins while a callback group is busy, a whole
+        # core at 150 joint states/s (rtf 3), and a recorder that cannot keep up falls behind for
+        # good; here a joint state costs ~0.3 ms. The stop service's waiting runs in a thread.
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

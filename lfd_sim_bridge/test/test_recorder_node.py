@@ -59,8 +59,7 @@ class FakeRobot:
             t = self.stamp(self.k)
             js = JointState(name=self.names, position=self.q(self.k))
             js.header.stamp.sec, js.header.stamp.nanosec = divmod(t, S)
-            self.js_pub.publish(js)
-            if self.publish_fiducials and self.k % 5 == 0:
+            if self.publish_fiducials and self.k % 5 == 0:   # sent first: it is in any recording that has js
                 fa = ObjectPoseArray()
                 fa.header.stamp = js.header.stamp
                 fa.header.frame_id = "torso"
@@ -71,6 +70,7 @@ class FakeRobot:
                     o.pose.pose.orientation.w = 1.0
                     fa.objects.append(o)
                 self.fid_pub.publish(fa)
+            self.js_pub.publish(js)
             self.k += 1
             time.sleep(0.02)
 
@@ -198,6 +198,75 @@ def test_recorder_services_refusals_and_bag_contents(ros_node, start_node, tmp_p
     assert not r.success and "exists already" in r.message
 
 
+def test_a_lagging_recorder_records_from_the_start_call_to_the_stop_call(ros_node, start_node, tmp_path):
+    """A recorder that falls behind the robot (here: SIGSTOPped, as on a loaded machine) still
+    spans exactly the robot time of the start and stop calls, and times an arm switch by the
+    joint states sent around it, not by what it happened to have taken from its queues."""
+    import rclpy
+    from lfd_msgs.srv import StartRecording, StopRecording
+
+    from lfd_sim_bridge.recording import derive_demonstration
+
+    rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(tmp_path)})
+    rec.wait_for(ros_node, services=["/lfd/start_recording", "/lfd/stop_recording"])
+    start = ros_node.create_client(StartRecording, "/lfd/start_recording")
+    stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
+    _ready(ros_node, start, stop)
+    robot = FakeRobot(ros_node, objects=("red_block",))
+
+    def lagging(call):
+        """Run ``call`` while the recorder is stopped 0.6 s behind the robot; the robot's message
+        counter just before and just after it, or, for a service call, until it is answered (the
+        recorder takes the call in between)."""
+        os.killpg(rec.proc.pid, signal.SIGSTOP)
+        try:
+            time.sleep(0.6)
+            k0 = robot.k
+            out = call()
+            k1 = robot.k
+            time.sleep(0.1)
+        finally:
+            os.killpg(rec.proc.pid, signal.SIGCONT)
+        if hasattr(out, "done"):
+            rclpy.spin_until_future_complete(ros_node, out, timeout_sec=30)
+            assert out.done(), "the recorder did not answer"
+            out, k1 = out.result(), robot.k
+        return out, k0, k1
+
+    try:
+        robot.publish_fiducials = True
+        _wait(ros_node, 1.0)
+        req = StartRecording.Request(task_name="pick_and_place", demo_id="lagging", required_objects=["red_block"],
+                                     active_arm=1)
+        r, ks0, ks1 = lagging(lambda: start.call_async(req))
+        assert r.success, r.message
+        _wait(ros_node, 1.0)
+        _, ka0, ka1 = lagging(lambda: robot.switch_arm(0))
+        _wait(ros_node, 1.0)
+        s, ke0, ke1 = lagging(lambda: stop.call_async(StopRecording.Request()))
+    finally:
+        robot.stop()
+    assert s is not None and s.success, s and s.message
+    d = bags.read_demonstration(s.bag_path)
+    # start: the latest joint state sent before the recorder took the start call (not the latest
+    # it had taken from its queue then, 0.6 s older); end: the same for the stop call
+    assert robot.stamp(ks0 - 1) <= d.start_ns <= robot.stamp(ks1), (d.start_ns, robot.stamp(ks0), robot.stamp(ks1))
+    end_ns = d.start_ns + int(round(d.times[-1] * 1e9))
+    assert robot.stamp(ke0 - 1) - 100_000_000 < end_ns <= robot.stamp(ke1), (end_ns, robot.stamp(ke0), robot.stamp(ke1))
+    # the arm switch: at the first step at or after the robot time the button was pressed
+    assert d.active_arm[0] == 1 and d.active_arm[-1] == 0 and len(d.arm_switches) == 1
+    t_switch = d.start_ns + int(round(d.times[int(np.argmax(d.active_arm == 0))] * 1e9))
+    assert robot.stamp(ka0 - 1) <= t_switch < robot.stamp(ka1) + 100_000_000, (t_switch, robot.stamp(ka0), robot.stamp(ka1))
+    # joint positions: the robot's own at every step (its joint 0 moves linearly with k)
+    k_of_step = (d.start_ns + np.round(d.times * 1e9).astype(np.int64) - 100 * S) / 20_000_000
+    j0 = d.joint_names.index(robot.names[0])
+    np.testing.assert_allclose(d.joint_positions[:, j0], 0.1 + 0.004 * k_of_step, atol=1e-9)
+    # object poses: the latest fiducial (every 5th joint state: x = 0.6 + 0.0005 k) at or before each step
+    k_fid = np.floor(k_of_step / 5 + 1e-9) * 5
+    np.testing.assert_allclose(d.object_poses[:, 0, 0], 0.6 + 0.0005 * k_fid, atol=1e-9)
+    assert derive_demonstration(s.bag_path).equals(d)
+
+
 def test_sigkill_of_the_recorder_leaves_a_readable_bag(ros_node, start_node, tmp_path):
     from lfd_msgs.srv import StartRecording
 
@@ -248,7 +317,18 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     start = ros_node.create_client(StartRecording, "/lfd/start_recording")
     stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
     _ready(ros_node, reset, teach, start, stop)
+    from lfd_data.conversions import pose_from_msg
+    from lfd_msgs.msg import ObjectPoseArray
+    from rclpy.qos import QoSProfile
+
+    truth = []   # (stamp ns, {object: pose}) of the bridge's ground truth, to check every step against
+    ros_node.create_subscription(ObjectPoseArray, "/fiducials/ground_truth", lambda m: truth.append(
+        (m.header.stamp.sec * S + m.header.stamp.nanosec, {o.object_id: pose_from_msg(o.pose.pose) for o in m.objects})),
+        QoSProfile(depth=10000))
     assert call_service(ros_node, reset, ResetScene.Request(), 20).success
+    deadline = time.monotonic() + 10
+    while not truth and time.monotonic() < deadline:   # this subscription is matched before the start
+        _wait(ros_node, 0.1)
     req = StartRecording.Request(task_name="pick_and_place", demo_id="sim_demo_01",
                                  required_objects=["red_block", "green_block"], active_arm=0)
     r = _start_when_seen(ros_node, start, req)
@@ -264,6 +344,7 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     assert t is not None and t.success, t and t.message
     s = call_service(ros_node, stop, StopRecording.Request(), 60)
     assert s.success, s.message
+    _wait(ros_node, 0.5)   # the ground truth sent before the stop, still queued here
     bad = call_service(ros_node, teach, RunTeacher.Request(task_name="unknown_task"), 20)
     assert not bad.success and "unknown task" in bad.message
 
@@ -276,6 +357,16 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     # nothing of the teacher's motion is cut off (the end may run on while the stop call travels)
     assert taught - 0.1 <= d.duration < taught + 8.0
     assert np.all(d.active_arm == 0) and not d.arm_switches
+    # every step's object poses are the latest observation at or before it (ground-truth
+    # fiducials: exactly the sim's poses), from the start of the recording to its end
+    t_truth = np.array([t for t, _ in truth])
+    assert np.all(np.diff(t_truth) > 0) and np.max(np.diff(t_truth)) < 0.25 * S
+    steps = d.start_ns + np.round(d.times * 1e9).astype(np.int64)
+    assert t_truth[0] <= steps[0] and steps[-1] <= t_truth[-1] + 0.25 * S
+    for k, t in enumerate(steps):
+        seen = truth[int(np.searchsorted(t_truth, t, side="right")) - 1][1]
+        for i, oid in enumerate(d.object_ids):
+            np.testing.assert_allclose(d.object_poses[k, i], seen[oid], atol=1e-9, err_msg=f"{oid} at step {k}")
     red0, green0 = d.object_poses[0, 0], d.object_poses[0, 1]
     red1 = d.object_poses[-1, 0]
     assert np.hypot(*(red1[:2] - green0[:2])) < 0.03 and red1[2] > green0[2] + 0.03   # stacked on the green block
