@@ -26,12 +26,20 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 NOVEL = ROOT / "lfd_executive" / "lfd_executive" / "data" / "pick_and_place_novel.yaml"
 
 
+def _own_domain() -> dict:
+    """The environment for an `lfd demo` subprocess: a ROS domain of its own, so its graph never
+    meets the nodes this module starts on the session's domain."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(110 + int(os.environ["ROS_DOMAIN_ID"]))
+    return env
+
+
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
     t0 = time.monotonic()
     proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--out", str(out)], capture_output=True,
-                          text=True, timeout=900, env=dict(os.environ))
+                          text=True, timeout=900, env=_own_domain())
     wall = time.monotonic() - t0
     print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
     report = json.loads((out / "report.json").read_text()) if (out / "report.json").exists() else None
@@ -263,7 +271,8 @@ def test_user_configurations_report_unreachable_ones_as_such(demo_run, tmp_path)
                    "  - red_block: {position: [0.95, 0.0]}\n    green_block: {position: [0.65, 0.05]}\n"
                    "  - red_block: {position: [0.61, 0.29], yaw_deg: -5}\n    green_block: {position: [0.67, 0.02], yaw_deg: 8}\n")
     proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--model", str(out / "model"), "--configurations",
-                           str(cfg), "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=600)
+                           str(cfg), "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=600,
+                          env=_own_domain())
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert [t["status"] for t in report["trials"]] == ["unreachable", "success"], report["trials"]
     assert "out of the left arm's reach" in report["trials"][0]["detail"]
