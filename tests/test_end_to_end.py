@@ -18,6 +18,8 @@ import shutil
 import subprocess
 import time
 
+import numpy as np
+
 import pytest
 
 from harness import ROOT, call_service
@@ -115,19 +117,21 @@ def _judge(node, scene):
     return judge_pick_and_place(scene, GroundTruth(node).fresh(node, settle=1.0))
 
 
-def _joint_speed(node, duration: float = 0.5) -> float:
-    """Largest arm joint speed seen on /joint_states over ``duration`` seconds."""
+def _arm_travel(node, duration: float = 1.0) -> float:
+    """How far (rad, largest over the arm joints) the arms move during ``duration`` seconds of /joint_states."""
     import rclpy
     from sensor_msgs.msg import JointState
 
-    speeds = []
-    sub = node.create_subscription(JointState, "/joint_states", lambda m: speeds.append(max(abs(v) for v in m.velocity[:17]) if m.velocity else 0.0), 10)
+    seen = []
+    sub = node.create_subscription(JointState, "/joint_states", lambda m: seen.append(
+        [p for n, p in zip(m.name, m.position) if n[:2] in ("l_", "r_") and "gripper" not in n]), 10)
     t0 = time.monotonic()
     while time.monotonic() - t0 < duration:
         rclpy.spin_once(node, timeout_sec=0.05)
     node.destroy_subscription(sub)
-    assert speeds, "no /joint_states"
-    return max(speeds)
+    assert len(seen) > 5, "no /joint_states"
+    q = np.array(seen)
+    return float(np.max(np.abs(q - q[0])))
 
 
 def _replay_async(node, model_dir: str = "", method: str = ""):
@@ -233,7 +237,9 @@ def test_cancel_stops_the_robot(graph):
     rclpy.spin_until_future_complete(node, result, timeout_sec=30)
     assert result.done() and not result.result().result.success
     time.sleep(0.3)
-    assert _joint_speed(node) < 0.05, "the arm keeps moving after cancel"
+    # halted: over the next second the arm drifts by less than 0.01 rad (the primitive it was
+    # executing moves the joints by tenths of a radian per second)
+    assert _arm_travel(node) < 0.01, "the arm keeps moving after cancel"
 
 
 def test_bad_input_fails_the_trial_with_a_clear_reason_and_the_graph_keeps_running(graph, tmp_path):
