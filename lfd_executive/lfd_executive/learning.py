@@ -48,10 +48,6 @@ def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
                progress: Callable[[LearningProgress], None] | None = None,
                cancel: threading.Event | None = None, task_name: str = "") -> TaskModel:
     """Learn a task model from demonstrations (Algorithm 5 steps 1-4)."""
-    from lfd_executive.dmp import CartesianDmp
-    from lfd_frames import detect_frames
-    from lfd_fsa import build_fsa, semantic_split
-    from lfd_fsa.sequencing import MIN_EXEMPLAR_LENGTH
     from lfd_segmentation import SegmentationCancelled, SegmentationConfig, segment_demonstrations
 
     config = config or LearningConfig()
@@ -94,6 +90,25 @@ def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
         raise LearningCancelled(str(exc)) from exc
     check_cancel()
 
+    return model_from_segmentation(demos, segmentation, config, progress=report, cancel=cancel, task_name=task_name)
+
+
+def model_from_segmentation(demos: list[Demonstration], segmentation, config: LearningConfig | None = None,
+                            progress: Callable[[LearningProgress], None] | None = None,
+                            cancel: threading.Event | None = None, task_name: str = "") -> TaskModel:
+    """Algorithm 5 steps 2-4 on a given segmentation: coordinate frames, a DMP per segment, the FSA."""
+    from lfd_executive.dmp import CartesianDmp
+    from lfd_frames import detect_frames
+    from lfd_fsa import build_fsa, semantic_split
+    from lfd_fsa.sequencing import MIN_EXEMPLAR_LENGTH
+
+    config = config or LearningConfig()
+    report = progress or (lambda p: None)
+
+    def check_cancel():
+        if cancel is not None and cancel.is_set():
+            raise LearningCancelled("learning cancelled")
+
     # 2. coordinate frames
     report(LearningProgress("frames", 0.8, "detecting coordinate frames"))
     kwargs = {"distance_threshold": config.frame_threshold} if config.frame_threshold > 0 else {}
@@ -120,7 +135,7 @@ def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
     report(LearningProgress("fsa", 0.9, "building the FSA and splitting it semantically"))
     fsa_basic = build_fsa(demos, segmentation)
     fsa_split = semantic_split(fsa_basic)
-    return TaskModel(task_name=task_name, demonstrations=list(demos), segmentation=segmentation,
+    return TaskModel(task_name=task_name or demos[0].task_name, demonstrations=list(demos), segmentation=segmentation,
                      frame_decisions=[_decision_dict(x) for x in decisions], dmps=dmps,
                      fsa_basic=fsa_basic, fsa_split=fsa_split, seed=config.seed, config=asdict(config))
 

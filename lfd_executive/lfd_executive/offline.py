@@ -112,3 +112,22 @@ def teacher_demonstration(sim, task: str, demo_id: str, seed: int, variant: str 
                                    object_ids=robot.object_ids, initial_arm=motions[0].arm)
     steps = [s for m in motions for s in m.steps]
     return demo, steps
+
+
+def teacher_segmentation(demos, steps_per_demo, step_labels: dict):
+    """A segmentation from the teacher's own steps (a known answer for tests): every step of a
+    demonstration gets the label of the teacher step it falls in (``step_labels``: step name ->
+    motion category), steps between two teacher steps the previous label."""
+    from lfd_data import DemoLabels, Segmentation, segments_from_labels
+
+    entries, used = [], set()
+    for demo, steps in zip(demos, steps_per_demo):
+        lab = np.full(demo.num_steps, -1)
+        for name, t0, t1 in steps:
+            lab[(demo.times >= t0 - 1e-9) & (demo.times <= t1 + 1e-9)] = step_labels[name]
+        for t in range(demo.num_steps):
+            lab[t] = lab[t] if lab[t] >= 0 else lab[t - 1] if t else 0
+        used.update(lab.tolist())
+        arm = int(demo.active_arm[0])
+        entries.append(DemoLabels(demo.demo_id, arm, lab, segments_from_labels(lab, demo.demo_id, arm)))
+    return Segmentation(entries, len(used), 0.0, 0)

@@ -7,10 +7,9 @@ end to end over DDS in tests/test_end_to_end.py.
 """
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from lfd_data import DataError, DemoLabels, Segmentation, segments_from_labels
+from lfd_data import DataError
 
 STEP_LABELS = {"reach_red": 0, "grasp_lift": 1, "return_home_1": 2, "place": 3, "return_home_2": 2}
 DEMO_CONFIGS = [
@@ -42,35 +41,17 @@ def world():
 
 @pytest.fixture(scope="module")
 def model(world):
-    from lfd_executive.dmp import CartesianDmp
-    from lfd_executive.offline import teacher_demonstration
-    from lfd_executive.task_model import TaskModel, exemplar_key
-    from lfd_frames import detect_frames
-    from lfd_fsa import build_fsa, semantic_split
+    from lfd_executive.learning import model_from_segmentation
+    from lfd_executive.offline import teacher_demonstration, teacher_segmentation
 
     scene, sim, kin = world
-    demos, labels = [], []
+    demos, steps = [], []
     for i, (config, variant) in enumerate(DEMO_CONFIGS):
         sim.reset(scene.with_object_poses(config))
-        demo, steps = teacher_demonstration(sim, "pick_and_place", f"pp_{i + 1:02d}", seed=i, variant=variant, kinematics=kin)
-        lab = np.full(demo.num_steps, -1)
-        for name, t0, t1 in steps:
-            lab[(demo.times >= t0 - 1e-9) & (demo.times <= t1 + 1e-9)] = STEP_LABELS[name]
-        for t in range(demo.num_steps):  # steps between two teacher steps take the previous label
-            lab[t] = lab[t] if lab[t] >= 0 else lab[t - 1] if t else 0
+        demo, demo_steps = teacher_demonstration(sim, "pick_and_place", f"pp_{i + 1:02d}", seed=i, variant=variant, kinematics=kin)
         demos.append(demo)
-        labels.append(lab)
-    seg = Segmentation([DemoLabels(d.demo_id, 0, lab, segments_from_labels(lab, d.demo_id, 0)) for d, lab in zip(demos, labels)],
-                       4, 0.0, 0)
-    seg, decisions = detect_frames(demos, seg)
-    dmps = {}
-    for d in demos:
-        for s in seg.segments():
-            if s.demo_id == d.demo_id:
-                sl = slice(s.start, s.end + 1)
-                dmps[exemplar_key(s)] = CartesianDmp.fit(d.times[sl] - d.times[s.start], d.ee_pose(0)[sl], d.gripper(0)[sl]).to_dict()
-    basic = build_fsa(demos, seg)
-    return TaskModel("pick_and_place", demos, seg, [], dmps, basic, semantic_split(basic))
+        steps.append(demo_steps)
+    return model_from_segmentation(demos, teacher_segmentation(demos, steps, STEP_LABELS))
 
 
 def test_frames_of_the_teacher_segments_are_the_thesis_ones(model):

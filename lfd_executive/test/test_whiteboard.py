@@ -203,22 +203,11 @@ def demonstrations(world):
 
 
 def _model(demos, labels):
-    from lfd_executive.dmp import CartesianDmp
-    from lfd_executive.task_model import TaskModel, exemplar_key
-    from lfd_frames import detect_frames
-    from lfd_fsa import build_fsa, semantic_split
+    from lfd_executive.learning import model_from_segmentation
 
     seg = Segmentation([DemoLabels(d.demo_id, 0, lab, segments_from_labels(lab, d.demo_id, 0)) for d, lab in zip(demos, labels)],
                        len(set(np.concatenate(labels).tolist())), 0.0, 0)
-    seg, _ = detect_frames(demos, seg)
-    dmps = {}
-    for d in demos:
-        for s in seg.segments():
-            if s.demo_id == d.demo_id:
-                sl = slice(s.start, s.end + 1)
-                dmps[exemplar_key(s)] = CartesianDmp.fit(d.times[sl] - d.times[s.start], d.ee_pose(0)[sl], d.gripper(0)[sl]).to_dict()
-    basic = build_fsa(demos, seg)
-    return TaskModel("whiteboard", demos, seg, [], dmps, basic, semantic_split(basic))
+    return model_from_segmentation(demos, seg, task_name="whiteboard")
 
 
 @pytest.fixture(scope="module")
