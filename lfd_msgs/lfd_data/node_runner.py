@@ -1,0 +1,188 @@
+"""The shared shell of every lfd node: ``main()`` (init, spin, clean SIGINT) and one-job-at-a-time front ends.
+
+Used only by the node modules (``*_node.py`` / ``node.py`` of lfd_segmentation, lfd_frames,
+lfd_fsa, lfd_executive, lfd_sim_bridge); no pure core imports it, and ``import lfd_data`` does not
+import it.
+
+Why here: lfd_msgs (which installs the ``lfd_data`` Python package) is the one package every
+node package already depends on (``<exec_depend>lfd_msgs</exec_depend>`` in each package.xml),
+so nothing new is needed. lfd_data itself stays the rclpy-free data model: this module imports
+rclpy only inside its functions, so importing it costs nothing and needs no ROS; the packages
+that call it all declare ``<exec_depend>rclpy</exec_depend>``.
+
+- :func:`spin_node`: what each node's ``main()`` did by hand: ``rclpy.init``, build the node,
+  spin a (Multi|Single)ThreadedExecutor, treat Ctrl-C / an external shutdown as a normal end,
+  then clean up, destroy the node and shut rclpy down; no traceback on SIGINT.
+- :class:`ExclusiveJob`: one long-running job (segmentation, learning, replay) at a time behind
+  a service and an action; a second request while one runs is refused with a message.
+- :func:`watch_cancel`: the action cancel watcher, a thread that polls
+  ``goal_handle.is_cancel_requested`` while the job runs and calls ``on_cancel`` once.
+- :func:`finish_goal`: the goal's terminal state (canceled / succeeded / aborted), skipped
+  quietly when the node is shutting down.
+"""
+from __future__ import annotations
+
+import contextlib
+import sys
+import threading
+from typing import Callable, Iterator, TypeVar
+
+R = TypeVar("R")
+
+
+def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "multi", num_threads: int | None = None,
+              program: str = "", startup_errors: tuple[type[BaseException], ...] = (), handle_signals: bool = True,
+              poll: float | None = None, until: Callable[[object], bool] | None = None,
+              before_destroy: Callable[[object], None] | None = None,
+              exit_code: Callable[[object], int] | None = None) -> int:
+    """Run one node until Ctrl-C or shutdown; returns the exit code (0 unless said otherwise).
+
+    ``executor``: "multi" (``MultiThreadedExecutor(num_threads)``) or "single"
+    (``SingleThreadedExecutor``). ``startup_errors``: exceptions of the node's constructor (bad
+    parameters, unreadable files) printed as ``"<program>: <message>"`` on stderr, exit code 1.
+    ``handle_signals=False``: rclpy installs no SIGINT handler, so Ctrl-C arrives as
+    KeyboardInterrupt while the context is still valid (``before_destroy`` can still finish
+    goals); give ``poll`` then, so the spin returns to Python regularly. ``poll`` (s): spin with
+    ``spin_once(poll)`` while rclpy is ok and ``until(node)`` is not true. ``before_destroy(node)``:
+    the node's own clean-up (stop threads, close files), run before the executor and the node go
+    away, also after Ctrl-C. ``exit_code(node)``: the code after a normal end of the spin.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+
+    if executor not in ("multi", "single"):
+        raise ValueError(f"executor must be 'multi' or 'single', got {executor!r}")
+    if handle_signals:
+        rclpy.init(args=args)
+    else:
+        from rclpy.signals import SignalHandlerOptions
+
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    runner = None
+    code = 0
+    try:
+        try:
+            node = node_class()
+        except startup_errors as exc:  # bad parameters: say why, exit 1
+            print(f"{program or getattr(node_class, '__name__', 'node')}: {exc}", file=sys.stderr)
+            return 1
+        runner = MultiThreadedExecutor(num_threads=num_threads) if executor == "multi" else SingleThreadedExecutor()
+        runner.add_node(node)
+        if poll is None and until is None:
+            runner.spin()
+        else:
+            while rclpy.ok() and not (until is not None and until(node)):
+                runner.spin_once(timeout_sec=0.1 if poll is None else poll)
+        if exit_code is not None:
+            code = int(exit_code(node))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        try:
+            if node is not None and before_destroy is not None:
+                before_destroy(node)
+        finally:
+            if runner is not None:
+                runner.shutdown(timeout_sec=1.0)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+    return code
+
+
+class ExclusiveJob:
+    """One long-running job at a time; a request while one runs is refused with a message.
+
+    The lock is taken without blocking: a callback never waits for another one.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+
+    @property
+    def running(self) -> bool:
+        return self._lock.locked()
+
+    def try_start(self) -> bool:
+        """Claim the job slot; False if a job runs. Pair a True with :meth:`finish`."""
+        return self._lock.acquire(blocking=False)
+
+    def finish(self) -> None:
+        self._lock.release()
+
+    def wait_idle(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for a running job to end (shutdown); True if none runs now."""
+        if self._lock.acquire(timeout=timeout):
+            self._lock.release()
+            return True
+        return False
+
+    def run(self, response: R, busy_message: str, work: Callable[[], R]) -> R:
+        """``work()`` if no job runs, else ``response`` with ``success=False, message=busy_message``."""
+        if not self.try_start():
+            response.success, response.message = False, busy_message
+            return response
+        try:
+            return work()
+        finally:
+            self.finish()
+
+    def goal_response(self, goal_request=None, log: Callable[[str], None] | None = None, message: str = ""):
+        """An action server's goal callback: REJECT while a job runs (``log(message)`` says so)."""
+        from rclpy.action import GoalResponse
+
+        if self.running:
+            if log is not None:
+                log(message)
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+
+class _CancelWatch:
+    fired = False
+
+
+@contextlib.contextmanager
+def watch_cancel(goal_handle, on_cancel: Callable[[], None], period: float = 0.1) -> Iterator[_CancelWatch]:
+    """While the ``with`` body runs, a thread checks ``goal_handle.is_cancel_requested`` every
+    ``period`` s and calls ``on_cancel()`` once when it is; the yielded object's ``fired`` says so."""
+    watch = _CancelWatch()
+    done = threading.Event()
+
+    def run() -> None:
+        while not done.wait(period):
+            if goal_handle.is_cancel_requested:
+                watch.fired = True
+                on_cancel()
+                return
+
+    threading.Thread(target=run, name="cancel-watch", daemon=True).start()
+    try:
+        yield watch
+    finally:
+        done.set()
+
+
+def finish_goal(goal_handle, canceled: bool, succeeded: bool, logger=None) -> None:
+    """Put the goal in its terminal state: canceled, else succeeded, else aborted.
+
+    While the node shuts down (rclpy's default context no longer valid: the one every lfd node
+    uses) no goal state can be published: then it is skipped, quietly.
+    """
+    import rclpy
+
+    if not rclpy.ok():
+        return
+    try:
+        if canceled:
+            goal_handle.canceled()
+        elif succeeded:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+    except Exception as exc:  # the context went away while finishing
+        if rclpy.ok():
+            raise
+        if logger is not None:
+            logger.debug(f"goal not finished, shutting down: {exc!r}")

@@ -1,0 +1,168 @@
+"""lfd_data.node_runner: the shared node shell (spin_node), the one-job-at-a-time front end
+(ExclusiveJob) and the action cancel watcher. spin_node runs in subprocesses: it owns rclpy's
+init and shutdown, which the test process's own rclpy context must not share."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import pytest
+
+from lfd_data.node_runner import ExclusiveJob, watch_cancel
+
+
+class _Response:
+    success = True
+    message = ""
+
+
+def test_importing_node_runner_does_not_import_rclpy():
+    out = subprocess.run([sys.executable, "-c", "import sys, lfd_data, lfd_data.node_runner; print('rclpy' in sys.modules)"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
+
+
+def test_exclusive_job_refuses_a_second_job_and_is_free_again_after_a_failure():
+    job = ExclusiveJob()
+    inner = []
+
+    def work():
+        inner.append(job.run(_Response(), "busy: one runs", lambda: "ran"))   # a second request while busy
+        assert job.running
+        return "first"
+
+    assert job.run(_Response(), "busy: one runs", work) == "first"
+    refused = inner[0]
+    assert refused.success is False and refused.message == "busy: one runs"
+    assert not job.running
+
+    def fail():
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError):
+        job.run(_Response(), "busy", fail)
+    assert not job.running                 # released after the exception
+    assert job.try_start() and not job.try_start()
+    assert not job.wait_idle(timeout=0.05)
+    job.finish()
+    assert job.wait_idle(timeout=0.05)
+
+
+def test_goal_response_rejects_while_busy_and_says_why():
+    from rclpy.action import GoalResponse
+
+    job = ExclusiveJob()
+    said = []
+    assert job.goal_response(None, log=said.append, message="busy") == GoalResponse.ACCEPT
+    assert job.try_start()
+    assert job.goal_response(None, log=said.append, message="busy") == GoalResponse.REJECT
+    assert job.goal_response() == GoalResponse.REJECT
+    assert said == ["busy"]
+    job.finish()
+
+
+class _GoalHandle:
+    is_cancel_requested = False
+
+
+def test_watch_cancel_calls_on_cancel_once_when_cancel_is_requested():
+    handle, calls = _GoalHandle(), []
+    with watch_cancel(handle, lambda: calls.append(time.monotonic()), period=0.01) as watch:
+        time.sleep(0.05)
+        assert calls == [] and not watch.fired
+        handle.is_cancel_requested = True
+        t0 = time.monotonic()
+        while not calls and time.monotonic() - t0 < 2.0:
+            time.sleep(0.005)
+        time.sleep(0.05)
+    assert len(calls) == 1 and watch.fired
+    assert calls[0] - t0 < 0.5
+
+
+def test_watch_cancel_stops_watching_when_the_job_ends():
+    handle, calls = _GoalHandle(), []
+    before = threading.active_count()
+    with watch_cancel(handle, lambda: calls.append(1), period=0.01) as watch:
+        pass
+    time.sleep(0.05)
+    handle.is_cancel_requested = True     # after the job: nobody is cancelled any more
+    time.sleep(0.05)
+    assert calls == [] and not watch.fired
+    assert threading.active_count() <= before
+
+
+_NODE = textwrap.dedent("""
+    import sys, time
+    from rclpy.node import Node
+    from lfd_data import DataError
+    from lfd_data.node_runner import spin_node
+
+    class Ticker(Node):
+        def __init__(self):
+            if "--bad" in sys.argv:
+                raise DataError("parameter scene is broken")
+            super().__init__("ticker")
+            self.ticks = 0
+            self.create_timer(0.01, self._tick)
+            print("ready", flush=True)
+
+        def _tick(self):
+            self.ticks += 1
+
+    mode = sys.argv[1]
+    kwargs = dict(program="ticker_node", startup_errors=(DataError,),
+                  before_destroy=lambda node: print(f"cleanup after {node.ticks} ticks", flush=True))
+    if mode == "until":
+        code = spin_node(Ticker, executor="single", until=lambda n: n.ticks >= 20, exit_code=lambda n: 7, **kwargs)
+    elif mode == "nosignals":
+        code = spin_node(Ticker, executor="multi", num_threads=2, handle_signals=False, poll=0.05, **kwargs)
+    else:
+        code = spin_node(Ticker, executor=mode, num_threads=2, **kwargs)
+    import rclpy
+    print(f"code {code} ok {rclpy.ok()}", flush=True)
+    sys.exit(code)
+""")
+
+
+def _run(*argv, interrupt=False):
+    proc = subprocess.Popen([sys.executable, "-c", _NODE, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if interrupt:
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    return proc.returncode, out, err
+
+
+def test_spin_node_reports_a_startup_error_and_exits_1():
+    code, out, err = _run("single", "--bad")
+    assert code == 1, err
+    assert "ticker_node: parameter scene is broken" in err and "Traceback" not in err
+    assert "code 1 ok False" in out and "cleanup" not in out     # no node: nothing to clean up
+
+
+def test_spin_node_until_done_returns_the_exit_code_after_cleanup():
+    code, out, err = _run("until")
+    assert code == 7, err
+    lines = out.split()
+    assert "cleanup" in out and int(lines[lines.index("after") + 1]) >= 20
+    assert "code 7 ok False" in out
+
+
+@pytest.mark.parametrize("mode", ["multi", "single", "nosignals"])
+def test_spin_node_ends_cleanly_on_sigint(mode):
+    code, out, err = _run(mode, interrupt=True)
+    assert code == 0, err
+    assert "Traceback" not in err, err
+    assert "cleanup after" in out and "code 0 ok False" in out
+
+
+def test_spin_node_refuses_an_unknown_executor():
+    out = subprocess.run([sys.executable, "-c", "from lfd_data.node_runner import spin_node; spin_node(object, executor='many')"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode != 0 and "executor must be 'multi' or 'single'" in out.stderr
