@@ -25,14 +25,13 @@ import sys
 import threading
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Point, Vector3
 from lfd_data.conversions import pose_from_msg, pose_to_msg
 from lfd_data.model import FRAME_TORSO, DataError
+from lfd_data.node_runner import spin_node
 from lfd_msgs.srv import LearnDmp, PlanDmp
 from lfd_msgs.msg import DmpPlan
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import ColorRGBA
@@ -159,21 +158,7 @@ class DmpPlannerNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    executor = MultiThreadedExecutor(num_threads=2)
-    try:
-        node = DmpPlannerNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(DmpPlannerNode, args, executor="multi", num_threads=2)
 
 
 if __name__ == "__main__":

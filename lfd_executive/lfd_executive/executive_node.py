@@ -27,14 +27,12 @@ import time
 import traceback
 
 import numpy as np
-import rclpy
 from lfd_msgs.action import ExecuteTrajectory
 from lfd_msgs.action import Replay as ReplayAction
 from lfd_msgs.msg import ObjectPoseArray, PrimitiveExecution, Progress
 from lfd_msgs.srv import Interrupt, LearnTask, PlanDmp, Replay, RunTeacher, StartRecording, StopRecording
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionClient, ActionServer, CancelResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -42,6 +40,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from lfd_data import DataError, Observation
 from lfd_data.conversions import duration_to_msg, pose_from_msg, pose_to_msg
+from lfd_data.node_runner import ExclusiveJob, finish_goal, spin_node, watch_cancel
 
 from lfd_executive.replay import METHODS, PrimitiveRecord, TaskReplayer, Unreachable, joint_plan, observation_from_joints
 from lfd_executive.task_model import TaskModel
@@ -186,7 +185,7 @@ class ExecutiveNode(Node):
         self.declare_parameter("corrections_dir", "corrections")
         self.declare_parameter("teacher_corrections", True)   # simulation: the scripted teacher records corrections
         self.declare_parameter("task_name", "")
-        self._busy = threading.Lock()
+        self._job = ExclusiveJob()           # one replay, correction or relearn at a time
         self._cancel = threading.Event()
         self._model: TaskModel | None = None
         self._model_dir = ""
@@ -251,20 +250,18 @@ class ExecutiveNode(Node):
         return result
 
     def _run_exclusive(self, fn, response):
-        if not self._busy.acquire(blocking=False):
-            response.success, response.message = False, "busy: a replay, correction or relearn is running"
+        def work():
+            self._cancel.clear()
+            try:
+                return fn(response)
+            except DataError as exc:
+                response.success, response.message = False, str(exc)
+            except Exception as exc:
+                self.get_logger().error(traceback.format_exc())
+                response.success, response.message = False, f"{type(exc).__name__}: {exc}"
             return response
-        self._cancel.clear()
-        try:
-            return fn(response)
-        except DataError as exc:
-            response.success, response.message = False, str(exc)
-        except Exception as exc:
-            self.get_logger().error(traceback.format_exc())
-            response.success, response.message = False, f"{type(exc).__name__}: {exc}"
-        finally:
-            self._busy.release()
-        return response
+
+        return self._job.run(response, "busy: a replay, correction or relearn is running", work)
 
     def _on_replay(self, request, response):
         def work(resp):
@@ -276,20 +273,14 @@ class ExecutiveNode(Node):
         return self._run_exclusive(work, response)
 
     def _on_goal(self, goal_request):
-        return GoalResponse.REJECT if self._busy.locked() else GoalResponse.ACCEPT
+        return self._job.goal_response()
+
+    def _stop_replay(self) -> None:
+        self._cancel.set()
+        self.robot.stop()
 
     def _on_replay_action(self, goal_handle):
         result_msg = ReplayAction.Result()
-        stop_watch = threading.Event()
-
-        def watch():
-            while not stop_watch.wait(0.05):
-                if goal_handle.is_cancel_requested:
-                    self._cancel.set()
-                    self.robot.stop()
-                    return
-
-        threading.Thread(target=watch, daemon=True).start()
         req = goal_handle.request
 
         def work(resp):
@@ -299,16 +290,10 @@ class ExecutiveNode(Node):
             resp.executed = [record_to_msg(r) for r in result.executed]
             return resp
 
-        try:
+        with watch_cancel(goal_handle, self._stop_replay, period=0.05):
             self._run_exclusive(work, result_msg)
-        finally:
-            stop_watch.set()
-        if goal_handle.is_cancel_requested:
-            goal_handle.canceled()
-        elif result_msg.success:
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
+        finish_goal(goal_handle, canceled=goal_handle.is_cancel_requested, succeeded=result_msg.success,
+                    logger=self.get_logger())
         return result_msg
 
     # -- interactive corrections -------------------------------------------------------------
@@ -328,9 +313,9 @@ class ExecutiveNode(Node):
     def _record_correction(self, reason: str) -> None:
         # Wait for the replay worker to notice the interrupt and release the robot.
         deadline = time.monotonic() + 30.0
-        while self._busy.locked() and time.monotonic() < deadline:
+        while self._job.running and time.monotonic() < deadline:
             time.sleep(0.05)
-        if not self._busy.acquire(blocking=False):
+        if not self._job.try_start():
             self.get_logger().error("cannot record a correction: the replay did not stop")
             return
         try:
@@ -363,7 +348,7 @@ class ExecutiveNode(Node):
         except Exception:
             self.get_logger().error(traceback.format_exc())
         finally:
-            self._busy.release()
+            self._job.finish()
 
     def _on_relearn(self, request, response):
         """Segment everything (demonstrations + corrections) from scratch and rebuild the model."""
@@ -388,17 +373,7 @@ class ExecutiveNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = ExecutiveNode()
-    executor = MultiThreadedExecutor(num_threads=6)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(ExecutiveNode, args, executor="multi", num_threads=6)
 
 
 if __name__ == "__main__":

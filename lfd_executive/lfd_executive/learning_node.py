@@ -12,18 +12,17 @@ import os
 import threading
 import traceback
 
-import rclpy
 from lfd_msgs.action import LearnTask as LearnTaskAction
 from lfd_msgs.msg import Progress
 from lfd_msgs.srv import LearnTask
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from lfd_data import DataError
 from lfd_data.bags import load_demonstrations
 from lfd_data.conversions import demonstration_from_msg, segmentation_to_msg
+from lfd_data.node_runner import ExclusiveJob, finish_goal, spin_node, watch_cancel
 
 from lfd_executive.learning import LearningCancelled, LearningConfig, LearningProgress, learn_task, write_model
 
@@ -37,7 +36,7 @@ class LearningNode(Node):
         self.declare_parameter("jobs", 0)
         self.declare_parameter("frame_threshold", 0.0)
         self.declare_parameter("dmp_basis", "fourier")
-        self._busy = threading.Lock()
+        self._job = ExclusiveJob()
         self._progress_pub = self.create_publisher(Progress, "/lfd/learning/progress", 10)
         work = ReentrantCallbackGroup()
         self.create_service(LearnTask, "/lfd/learn_task", self._on_service, callback_group=work)
@@ -91,63 +90,31 @@ class LearningNode(Node):
 
     # -- front ends -------------------------------------------------------------------------
     def _on_service(self, request, response):
-        if not self._busy.acquire(blocking=False):
-            response.success, response.message = False, "busy: a learning job is running; try again when it is done"
-            return response
-        try:
-            return self._learn(request, response)
-        finally:
-            self._busy.release()
+        return self._job.run(response, "busy: a learning job is running; try again when it is done",
+                             lambda: self._learn(request, response))
 
     def _on_goal(self, goal_request):
-        if self._busy.locked():
-            self.get_logger().warning("rejecting a learn goal: busy")
-            return GoalResponse.REJECT
-        return GoalResponse.ACCEPT
+        return self._job.goal_response(log=self.get_logger().warning, message="rejecting a learn goal: busy")
 
     def _on_action(self, goal_handle):
         result = LearnTaskAction.Result()
-        if not self._busy.acquire(blocking=False):
+        if not self._job.try_start():
             goal_handle.abort()
             result.success, result.message = False, "busy: a learning job is running"
             return result
         cancel = threading.Event()
-        watcher_done = threading.Event()
-
-        def watch_cancel():
-            while not watcher_done.wait(0.1):
-                if goal_handle.is_cancel_requested:
-                    cancel.set()
-                    return
-
-        threading.Thread(target=watch_cancel, daemon=True).start()
         try:
-            self._learn(goal_handle.request, result, feedback=lambda m: goal_handle.publish_feedback(LearnTaskAction.Feedback(progress=m)),
-                        cancel=cancel)
+            with watch_cancel(goal_handle, cancel.set, period=0.1):
+                self._learn(goal_handle.request, result, cancel=cancel,
+                            feedback=lambda m: goal_handle.publish_feedback(LearnTaskAction.Feedback(progress=m)))
         finally:
-            watcher_done.set()
-            self._busy.release()
-        if cancel.is_set():
-            goal_handle.canceled()
-        elif result.success:
-            goal_handle.succeed()
-        else:
-            goal_handle.abort()
+            self._job.finish()
+        finish_goal(goal_handle, canceled=cancel.is_set(), succeeded=result.success, logger=self.get_logger())
         return result
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = LearningNode()
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(LearningNode, args, executor="multi", num_threads=4)
 
 
 if __name__ == "__main__":

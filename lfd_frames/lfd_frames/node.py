@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from lfd_data.conversions import demonstration_from_msg, segmentation_from_msg, segmentation_to_msg
 from lfd_data.model import DataError
+from lfd_data.node_runner import spin_node
 from lfd_msgs.msg import FrameDecision as FrameDecisionMsg
 from lfd_msgs.srv import DetectFrames
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from lfd_frames.detection import DEFAULT_DISTANCE_THRESHOLD, FrameDecision, detect_frames
@@ -83,18 +82,7 @@ class FrameDetectionNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = FrameDetectionNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(FrameDetectionNode, args, executor="single")
 
 
 if __name__ == "__main__":

@@ -24,14 +24,13 @@ import pathlib
 import threading
 import traceback
 
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from lfd_data.conversions import demonstration_from_msg, observation_from_msg, segmentation_from_msg
 from lfd_data.model import DataError
+from lfd_data.node_runner import spin_node
 from lfd_msgs.msg import Fsa as FsaMsg
 from lfd_msgs.srv import BuildFsa, ClassifyNextNode
 
@@ -182,18 +181,7 @@ class FsaServer(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = FsaServer()
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(FsaServer, args, executor="multi", num_threads=4)
 
 
 if __name__ == "__main__":

@@ -18,15 +18,14 @@ import time
 import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from lfd_msgs.action import Segment
 from lfd_msgs.msg import Progress
 from lfd_msgs.srv import SegmentDemonstrations
 
 from lfd_data import DataError
+from lfd_data.node_runner import ExclusiveJob, finish_goal, spin_node
 from lfd_segmentation.config import SegmentationConfig
 from lfd_segmentation.core import SegmentationProgress, segment_demonstrations
 from lfd_segmentation.sampler import SegmentationCancelled
@@ -47,7 +46,7 @@ class SegmentationNode(Node):
         super().__init__("segmentation_node")
         for name, value in _PARAMS.items():
             self.declare_parameter(name, value)
-        self._busy = threading.Lock()
+        self._job = ExclusiveJob()
         self._group = ReentrantCallbackGroup()
         self._progress_pub = self.create_publisher(Progress, "/lfd/segmentation/progress", 10)
         self._srv = self.create_service(SegmentDemonstrations, "/lfd/segment", self._on_service,
@@ -56,7 +55,6 @@ class SegmentationNode(Node):
                                     goal_callback=self._on_goal, cancel_callback=self._on_cancel,
                                     callback_group=self._group)
         self._cancel = threading.Event()
-        self._goal_lock_held = False
         self.get_logger().info("segmentation_node ready: service and action /lfd/segment")
 
     # -- configuration -----------------------------------------------------------------------------
@@ -154,27 +152,22 @@ class SegmentationNode(Node):
 
     # -- service -----------------------------------------------------------------------------------
     def _on_service(self, request, response):
-        if not self._busy.acquire(blocking=False):
-            response.success = False
-            response.message = "busy: a segmentation is already running; try again when it has finished"
-            return response
-        try:
+        def work():
             self._cancel.clear()
             ok, message, result = self._segment(request)
-        finally:
-            self._busy.release()
-        response.success = ok
-        response.message = message
-        if result is not None:
-            response.result = result
-        return response
+            response.success = ok
+            response.message = message
+            if result is not None:
+                response.result = result
+            return response
+
+        return self._job.run(response, "busy: a segmentation is already running; try again when it has finished", work)
 
     # -- action ------------------------------------------------------------------------------------
     def _on_goal(self, goal_request):
-        if not self._busy.acquire(blocking=False):
+        if not self._job.try_start():   # held until the goal's execution ends
             self.get_logger().warning("segment goal rejected: busy, a segmentation is already running")
             return GoalResponse.REJECT
-        self._goal_lock_held = True
         self._cancel.clear()
         return GoalResponse.ACCEPT
 
@@ -188,50 +181,27 @@ class SegmentationNode(Node):
                 goal_handle.publish_feedback(Segment.Feedback(progress=msg))
             ok, message, result = self._segment(goal_handle.request, feedback=feedback)
         finally:
-            self._goal_lock_held = False
-            self._busy.release()
+            self._job.finish()
         if not ok and message == "segmentation cancelled" and not goal_handle.is_cancel_requested:
             message = "segmentation stopped: the node is shutting down"
         out = Segment.Result(success=ok, message=message)
         if result is not None:
             out.result = result
-        if not rclpy.ok():
-            return out             # shutting down: no goal state can be published any more
-        try:
-            if goal_handle.is_cancel_requested:
-                goal_handle.canceled()
-            elif ok:
-                goal_handle.succeed()
-            else:
-                goal_handle.abort()
-        except Exception as exc:   # the context went away while finishing
-            if rclpy.ok():
-                raise
-            self.get_logger().debug(f"goal not finished, shutting down: {exc!r}")
+        finish_goal(goal_handle, canceled=goal_handle.is_cancel_requested, succeeded=ok, logger=self.get_logger())
         return out
+
+    def stop(self) -> None:
+        """On shutdown: cancel a running segmentation and let it return before the node goes away."""
+        self._cancel.set()
+        self._job.wait_idle(timeout=3.0)
 
 
 def main(args=None) -> None:
-    # Ctrl-C arrives as KeyboardInterrupt while the context is still valid, so a running
-    # segmentation is cancelled and its goal finished (canceled) before the node goes away.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = SegmentationNode()
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)   # returns to Python regularly, so Ctrl-C is seen
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node._cancel.set()
-        # let a running segmentation notice the cancel and return before the node goes away
-        if node._busy.acquire(timeout=3.0):
-            node._busy.release()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+    # Ctrl-C arrives as KeyboardInterrupt while the context is still valid (no rclpy signal
+    # handler), so a running segmentation is cancelled and its goal finished (canceled) before
+    # the node goes away; the spin returns to Python every 0.2 s so that Ctrl-C is seen.
+    spin_node(SegmentationNode, args, executor="multi", num_threads=4, handle_signals=False, poll=0.2,
+              before_destroy=SegmentationNode.stop)
 
 
 if __name__ == "__main__":

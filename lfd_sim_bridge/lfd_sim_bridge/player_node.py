@@ -23,13 +23,13 @@ import threading
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from lfd_data import DataError, bags
 from lfd_data.conversions import time_to_msg
+from lfd_data.node_runner import spin_node
 
 CLOCK_STEP_NS = 10_000_000
 
@@ -134,29 +134,17 @@ class BagPlayerNode(Node):
             self.pubs[topic].publish(bags.rosbags_to_rclpy(obj))
 
 
+def _exit_code(node: BagPlayerNode) -> int:
+    """After the playback: 1 if it failed, else 0 once the last messages had time to leave."""
+    if node.error:
+        return 1
+    time.sleep(0.3)
+    return 0
+
+
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = BagPlayerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not node.done.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        code = 1 if node.error else 0
-        if not code:
-            time.sleep(0.3)  # let the last messages leave
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except DataError as exc:
-        print(f"bag_player_node: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(code)
+    sys.exit(spin_node(BagPlayerNode, args, executor="single", program="bag_player_node", startup_errors=(DataError,),
+                       poll=0.1, until=lambda node: node.done.is_set(), exit_code=_exit_code))
 
 
 if __name__ == "__main__":

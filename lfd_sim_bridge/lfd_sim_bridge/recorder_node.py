@@ -49,9 +49,7 @@ import threading
 import time
 
 import numpy as np
-import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.task import Future
@@ -60,6 +58,7 @@ from std_msgs.msg import UInt8
 
 from lfd_data import DataError, bags
 from lfd_data.conversions import time_from_msg
+from lfd_data.node_runner import spin_node
 from lfd_msgs.msg import ObjectPoseArray
 from lfd_msgs.srv import StartRecording, StopRecording
 from lfd_sim_bridge import recording as rec
@@ -391,26 +390,14 @@ class DemoRecorderNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = DemoRecorderNode()
-    except (DataError, ValueError, RuntimeError, OSError) as exc:  # bad parameters: say why, exit 1
-        print(f"demo_recorder_node: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(1)
-    try:
-        # One thread: rclpy's MultiThreadedExecutor spins while a callback group is busy, a whole
-        # core at 150 joint states/s (rtf 3), and a recorder that cannot keep up falls behind for
-        # good; here a joint state costs ~0.3 ms. The stop service's waiting runs in a thread.
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # One thread: rclpy's MultiThreadedExecutor spins while a callback group is busy, a whole
+    # core at 150 joint states/s (rtf 3), and a recorder that cannot keep up falls behind for
+    # good; here a joint state costs ~0.3 ms. The stop service's waiting runs in a thread.
+    code = spin_node(DemoRecorderNode, args, executor="single", program="demo_recorder_node",
+                     startup_errors=(DataError, ValueError, RuntimeError, OSError),  # bad parameters: exit 1
+                     before_destroy=DemoRecorderNode.shutdown)
+    if code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":
