@@ -39,10 +39,11 @@ ROOT = pathlib.Path(os.environ.get("LFD_ROOT") or pathlib.Path(__file__).resolve
 DATA = pathlib.Path(__file__).resolve().parent / "data"
 TASKS = {
     "pick_and_place": {"bags": "bags/pick_and_place", "scene": "pick_and_place", "configurations": DATA / "pick_and_place_novel.yaml"},
-    # fiducial_hz 10 (default 5): the bridge publishes /fiducials/ground_truth at the fiducial rate, and
-    # at 5 Hz a pen stroke of the X (about 0.5 s on the board) has only 2-3 samples; 10 Hz gives 4-6.
+    # ground_truth_hz 10 (default: the fiducial rate, 5 Hz): the trials are judged on /fiducials/ground_truth,
+    # and at 5 Hz a pen stroke of the X (about 0.5 s on the board) has only 2-3 samples; 10 Hz gives 4-6.
+    # The fiducials the robot sees (ArUco detection on rendered images) stay at their 5 Hz.
     "whiteboard": {"bags": "bags/whiteboard", "scene": "whiteboard", "configurations": DATA / "whiteboard_novel.yaml",
-                   "bridge": {"fiducial_hz": 10.0}},
+                   "bridge": {"ground_truth_hz": 10.0}},
 }
 
 

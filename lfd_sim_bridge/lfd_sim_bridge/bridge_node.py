@@ -15,7 +15,8 @@ Publishes
   estimation (:class:`lfd_sim_bridge.fiducials.FiducialDetector`), object poses transformed into
   the torso frame: the noise, occlusion and out-of-view behaviour are the detector's. With
   ``fiducial_noise`` false, the ground-truth poses of all objects (no rendering; for fast tests);
-  ``/fiducials/ground_truth`` (ObjectPoseArray) at the same rate;
+  ``/fiducials/ground_truth`` (ObjectPoseArray, ``ground_truth_hz`` in sim time): the true poses
+  of all objects, for judging trials (no rendering, so a high rate is cheap);
   ``/lfd/execution_status`` (lfd_msgs/ExecutionStatus) when a trajectory starts and ends;
   ``/lfd/active_arm`` (std_msgs/UInt8) while the scripted teacher moves an arm: when each of
   its motions starts and with every fiducial frame after that (the real PR2's teacher presses a
@@ -31,7 +32,7 @@ Services ``/lfd/stop`` (std_srvs/Trigger: hold at once, ends any trajectory or t
   :func:`lfd_sim_bridge.teacher.scripted_demonstration` executed in the sim; answers when done).
 
 Parameters: ``scene`` (built-in name or YAML path), ``physics_hz`` (240), ``joint_state_hz``
-(50), ``fiducial_hz`` (5), ``gui`` (false), ``seed`` (0; the teacher's default seed),
+(50), ``fiducial_hz`` (5), ``ground_truth_hz`` (0 = the same as ``fiducial_hz``), ``gui`` (false), ``seed`` (0; the teacher's default seed),
 ``real_time_factor`` (0 = as fast as possible, 1 = real time), ``fiducial_noise`` (true),
 ``fiducial_max_reprojection_error`` (0.3 px: detections whose mean corner reprojection error is
 larger are dropped. A marker partly hidden by the arm can still be decoded with mislocated
@@ -45,11 +46,9 @@ import threading
 import time
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -60,6 +59,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from lfd_data import ARM_LEFT, ARM_NAMES, ARM_RIGHT, DataError
 from lfd_data.conversions import duration_from_msg, pose_from_msg, pose_to_msg
+from lfd_data.node_runner import spin_node
 from lfd_msgs.action import ExecuteTrajectory
 from lfd_msgs.msg import ExecutionStatus, GripperCommand, ObjectPose, ObjectPoseArray
 from lfd_msgs.srv import ResetScene, RunTeacher
@@ -104,6 +104,7 @@ class SimBridgeNode(Node):
         self.physics_hz = float(self.declare_parameter("physics_hz", 240.0).value)
         self.joint_state_hz = float(self.declare_parameter("joint_state_hz", 50.0).value)
         self.fiducial_hz = float(self.declare_parameter("fiducial_hz", 5.0).value)
+        self.ground_truth_hz = float(self.declare_parameter("ground_truth_hz", 0.0).value)  # 0: fiducial_hz
         gui = bool(self.declare_parameter("gui", False).value)
         self.seed = int(self.declare_parameter("seed", 0).value)
         self.real_time_factor = float(self.declare_parameter("real_time_factor", 0.0).value)
@@ -112,6 +113,9 @@ class SimBridgeNode(Node):
         for name, v in (("physics_hz", self.physics_hz), ("joint_state_hz", self.joint_state_hz), ("fiducial_hz", self.fiducial_hz)):
             if not v > 0:
                 raise DataError(f"parameter {name} must be positive, got {v}")
+        if self.ground_truth_hz < 0:
+            raise DataError(f"parameter ground_truth_hz must be >= 0 (0 = fiducial_hz), got {self.ground_truth_hz}")
+        self.ground_truth_hz = self.ground_truth_hz or self.fiducial_hz
         if self.real_time_factor < 0:
             raise DataError(f"parameter real_time_factor must be >= 0, got {self.real_time_factor}")
 
@@ -158,13 +162,14 @@ class SimBridgeNode(Node):
         self.get_logger().info(
             f"sim bridge: scene {self.scene.name!r}, physics {self.physics_hz:g} Hz, joint states {self.joint_state_hz:g} Hz, "
             f"fiducials {self.fiducial_hz:g} Hz ({'ArUco detection' if self.fiducial_noise else 'ground truth'}), "
+            f"ground truth {self.ground_truth_hz:g} Hz, "
             f"real_time_factor {self.real_time_factor:g}, seed {self.seed}")
 
     # -- physics thread ---------------------------------------------------------------------
     def _physics_loop(self) -> None:
-        js_period, fid_period = 1.0 / self.joint_state_hz, 1.0 / self.fiducial_hz
+        js_period, fid_period, gt_period = 1.0 / self.joint_state_hz, 1.0 / self.fiducial_hz, 1.0 / self.ground_truth_hz
         with self._lock:
-            next_js = next_fid = self.sim.time
+            next_js = next_fid = next_gt = self.sim.time
         wall0, sim0 = time.monotonic(), self.sim.time
         while self._running:
             with self._lock:
@@ -173,6 +178,9 @@ class SimBridgeNode(Node):
                     if t >= next_js - 1e-9:
                         self._publish_joint_states(t)
                         next_js += js_period
+                    if t >= next_gt - 1e-9:
+                        self._publish_ground_truth(t)
+                        next_gt += gt_period
                     if t >= next_fid - 1e-9:
                         self._publish_fiducials(t)
                         next_fid += fid_period
@@ -213,12 +221,16 @@ class SimBridgeNode(Node):
             msg.objects.append(o)
         return msg
 
-    def _publish_fiducials(self, t: float) -> None:
+    def _true_poses(self) -> list:
         markers = {o.id: (o.marker.id if o.marker is not None else -1) for o in self.sim.scene.objects}
-        truth = [(oid, markers.get(oid, -1), p, 0.0) for oid, p in self.sim.object_poses().items()]
-        self.gt_pub.publish(self._object_pose_array(t, truth))
+        return [(oid, markers.get(oid, -1), p, 0.0) for oid, p in self.sim.object_poses().items()]
+
+    def _publish_ground_truth(self, t: float) -> None:
+        self.gt_pub.publish(self._object_pose_array(t, self._true_poses()))
+
+    def _publish_fiducials(self, t: float) -> None:
         if not self.fiducial_noise:
-            self.fid_pub.publish(self._object_pose_array(t, [x for x in truth if x[1] >= 0]))
+            self.fid_pub.publish(self._object_pose_array(t, [x for x in self._true_poses() if x[1] >= 0]))
             return
         try:
             rgb, K, cam = self.sim.render_head_camera()
@@ -482,23 +494,11 @@ class SimBridgeNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = SimBridgeNode()
-    except (DataError, ValueError, RuntimeError, OSError) as exc:  # bad parameters: say why, exit 1
-        print(f"sim_bridge_node: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(1)
-    try:
-        executor = MultiThreadedExecutor(num_threads=4)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    code = spin_node(SimBridgeNode, args, executor="multi", num_threads=4, program="sim_bridge_node",
+                     startup_errors=(DataError, ValueError, RuntimeError, OSError),  # bad parameters: exit 1
+                     before_destroy=SimBridgeNode.shutdown)
+    if code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":
