@@ -230,7 +230,7 @@ def draw_matplotlib(fsa: "Fsa", path, title: str | None = None) -> None:
 
     for (a, b), count in fsa.edges().items():
         if a == b:
-            (x, y), (hw, hh) = xy[a], half[a]
+            (x, y), hw = xy[a], half[a][0]
             arrow = FancyArrowPatch((x + hw, y + 0.15), (x + hw, y - 0.15), connectionstyle="arc3,rad=-1.6",
                                     arrowstyle="-|>", mutation_scale=12, linewidth=1.0, zorder=2)
             ax.add_patch(arrow)

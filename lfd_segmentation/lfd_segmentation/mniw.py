@@ -39,7 +39,7 @@ def posterior(prior: MniwPrior, S: np.ndarray, n: np.ndarray):
 
     Returns ``(Mn, Sxx_n, nu_n, Sn)`` with shapes (k, d, m), (k, m, m), (k,), (k, d, d).
     """
-    m, d = prior.m, prior.d
+    m = prior.m
     Sxx = S[:, :m, :m] + prior.K
     MK = prior.M @ prior.K
     Syx = S[:, m:, :m] + MK
