@@ -53,7 +53,12 @@ rest continuation): Fourier (thesis, after Konidaris et al. 2011) ``psi_i = cos(
 ``i = 0..N-1``, as in the thesis' own dmp package, which evaluates its Fourier basis at scaled
 time for the same reason (the phase crowds the end of the motion into a small interval of s);
 or normalized Gaussian radial basis functions with centres equally spaced in u (equivalently,
-exponentially spaced in s).
+exponentially spaced in s). Since u is proportional to time, a fixed number of bases spreads
+thinner over a longer demonstration; by default the number is ``max(30, 6 per second of the
+demonstration)``, so the basis resolves the same detail in every exemplar (Fourier: the highest
+frequency ``(N - 1) / (3 T)`` is then about 2 Hz, under the 10 Hz recording's 5 Hz Nyquist limit).
+Measured on a 8.8 s whiteboard exemplar (a transfer, then an X of 1 s strokes): 30 bases left 2.4
+mm of error in the strokes' height, 53 bases 1.0 mm.
 
 Planning: from a start state (pose, velocity, gripper) towards a goal, at ``dt`` (0.1 s) output
 resolution with 1 ms integration steps (semi-implicit Euler), until the state is within the
@@ -78,7 +83,8 @@ DMP_VERSION = 1
 LN20 = math.log(20.0)
 DEFAULT_ALPHA = LN20             # with this alpha, tau equals the demonstration's duration
 DEFAULT_K = 100.0                # spring constant; D = 2 sqrt(K) (critical damping)
-DEFAULT_NUM_BASES = {"fourier": 30, "rbf": 30}
+DEFAULT_NUM_BASES = {"fourier": 30, "rbf": 30}   # at least this many ...
+BASES_PER_SECOND = 6.0                           # ... and this many per second of demonstration
 BASES = ("fourier", "rbf")
 U_END = 1.5                      # normalized log-phase at the end of the rest continuation
 FORCING_DIMENSIONS = 7           # x y z, rotation vector (3), gripper
@@ -226,7 +232,11 @@ class CartesianDmp:
         """
         if basis not in BASES:
             raise DataError(f"{name}: unknown basis {basis!r} (expected one of {BASES})")
-        num_bases = int(num_bases or DEFAULT_NUM_BASES[basis])
+        if not num_bases:
+            span = np.asarray(times, float).reshape(-1)
+            duration = float(span[-1] - span[0]) if span.size > 1 and np.all(np.isfinite(span[[0, -1]])) else 0.0
+            num_bases = max(DEFAULT_NUM_BASES[basis], int(math.ceil(BASES_PER_SECOND * duration)))
+        num_bases = int(num_bases)
         if num_bases < 1:
             raise DataError(f"{name}: num_bases must be at least 1")
         k_gain = float(k_gain)

@@ -16,8 +16,9 @@ Tasks and variants:
 * ``"pick_and_place"`` (thesis Ch. 4.5.1): reach above the red block, descend, close, lift; return
   home; reach above the green block, descend, open, lift; return home. Variant ``"fast"``: the same
   at about 1.7x the speed (thesis: configuration 5 repeated configuration 1 at a higher speed).
-* ``"whiteboard"`` (thesis Ch. 4.5.3): reach the marker pen in its holder, grasp it and lift it out,
-  draw an X in the "robot" checkbox (two strokes), ignoring "male" and "female". Variant
+* ``"whiteboard"`` (thesis Ch. 4.5.3): reach the marker pen in its holder; grasp it, lift it out and
+  carry it toward the "robot" checkbox (thesis Fig. 4.9 (c)); draw an X in that checkbox (two
+  slow strokes, pen down and up between them), ignoring "male" and "female". Variant
   ``"over_head"``: reach, grasp and lift as before, then lift the marker over the robot's head (the
   thesis' one demonstration of a different task sharing the first skills).
 
@@ -387,7 +388,13 @@ def _whiteboard(st: TeacherState, arm: int, pl: _Planner, rng, variant: str, fro
         pl.move(np.concatenate([over, q_up]), "over_head", mean_speed=0.25, min_time=2.0,
                 blend=(0.0, 0.1), bow=0.05)
         return
-    # draw an X in the robot checkbox: two diagonal strokes, pen tip just touching the board
+    # carry the lifted pen toward the checkbox (thesis Fig. 4.9 (c): "grasps marker and lifts toward
+    # checkbox"), to hover over the first stroke's start; then draw the X there: two diagonal
+    # strokes, each pen down, a steady stroke with the tip just above the board, pen up. Like a
+    # person writing, the pen is set down and lifted deliberately (not blended into the stroke)
+    # and each stroke takes about a second, so the 10 Hz recording holds each contact for about 10
+    # samples (a faster X is only 2-4 samples at the board, which a DMP fitted to 10 Hz data rounds
+    # off).
     board_z = box[2] + st.object_sizes.get("checkbox_robot", (0.03, 0.03, 0.002))[2] / 2
     touch_z = board_z + 0.002 + tip_below_tool
     hover_z = touch_z + rng.uniform(0.02, 0.035)
@@ -396,21 +403,17 @@ def _whiteboard(st: TeacherState, arm: int, pl: _Planner, rng, variant: str, fro
     half = 0.012 * rng.uniform(0.85, 1.1)
     c = box[:2] + rng.uniform(-0.002, 0.002, 2)
     strokes = [((half, half), (-half, -half)), ((half, -half), (-half, half))]
-    first = True
-    for a, b in strokes:
+    steady = dict(blend=(0.0, 0.05))
+    for i, (a, b) in enumerate(strokes):
         pa, pb_ = c + R @ np.array(a), c + R @ np.array(b)
-        if first:
-            pl.move(np.concatenate([pa, [hover_z], q_draw]), "draw_x", blend=into_descent, **transfer)
-            first = False
+        if i == 0:
+            carry = "grasp_lift" if not (from_current and held == "marker") else "draw_x"
+            pl.move(np.concatenate([pa, [hover_z], q_draw]), carry, **transfer)
         else:
-            pl.move(np.concatenate([pa, [hover_z], q_draw]), "draw_x", mean_speed=0.10, min_time=0.5,
-                    blend=(0.1, 0.3))
-        pl.move(np.concatenate([pa, [touch_z], q_draw]), "draw_x", mean_speed=0.08, min_time=0.4,
-                blend=(0.1, 0.3))
-        pl.move(np.concatenate([pb_, [touch_z], q_draw]), "draw_x", mean_speed=0.08, min_time=0.5,
-                blend=(0.1, 0.3))
-        pl.move(np.concatenate([pb_, [hover_z], q_draw]), "draw_x", mean_speed=0.08, min_time=0.4,
-                blend=(0.1, 0.3))
+            pl.move(np.concatenate([pa, [hover_z], q_draw]), "draw_x", mean_speed=0.06, min_time=0.8, **steady)
+        pl.move(np.concatenate([pa, [touch_z], q_draw]), "draw_x", mean_speed=0.04, min_time=0.6, **steady)
+        pl.move(np.concatenate([pb_, [touch_z], q_draw]), "draw_x", mean_speed=0.035, min_time=0.9, **steady)
+        pl.move(np.concatenate([pb_, [hover_z], q_draw]), "draw_x", mean_speed=0.04, min_time=0.6, **steady)
 
 
 def scripted_demonstration(task: str, scene_state_or_sim, rng, variant: str = "", speed: float = 1.0,
