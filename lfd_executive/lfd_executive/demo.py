@@ -35,6 +35,8 @@ import numpy as np
 
 from lfd_data import DataError
 
+from lfd_executive.learn_cli import parse_settings
+
 ROOT = pathlib.Path(os.environ.get("LFD_ROOT") or pathlib.Path(__file__).resolve().parents[2])
 DATA = pathlib.Path(__file__).resolve().parent / "data"
 TASKS = {
@@ -42,8 +44,16 @@ TASKS = {
     # ground_truth_hz 10 (default: the fiducial rate, 5 Hz): the trials are judged on /fiducials/ground_truth,
     # and at 5 Hz a pen stroke of the X (about 0.5 s on the board) has only 2-3 samples; 10 Hz gives 4-6.
     # The fiducials the robot sees (ArUco detection on rendered images) stay at their 5 Hz.
+    # segmentation: the MNIW prior adjusted for these simulated demonstrations (thesis Ch. 4.5: "in the
+    # simulated experiments, we adjust the matrix-normal inverse-Wishart prior on the dynamic
+    # parameters"): A centred on the identity (a random walk) with column precision 100, so modes
+    # differ by how the pose moves (speed, direction) rather than by a linear attractor towards the
+    # demonstration's mean. With the toolbox prior (M = 0, K = I) the carry toward the box and the X
+    # are one mode (both "converge to the mean"), and the X's DMP is bent by the carry's start
+    # (0-1 of 3 trials); with this prior 3 / 3 for seeds 0, 1 and 2 (bags/whiteboard/README.md).
     "whiteboard": {"bags": "bags/whiteboard", "scene": "whiteboard", "configurations": DATA / "whiteboard_novel.yaml",
-                   "bridge": {"ground_truth_hz": 10.0}},
+                   "bridge": {"ground_truth_hz": 10.0},
+                   "segmentation": {"prior_mean": "identity", "k_precision": 100.0}},
 }
 
 
@@ -58,6 +68,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", help="replay an existing model directory instead of learning")
     p.add_argument("--seed", type=int, default=0, help="master seed of learning (reported)")
     p.add_argument("--chains", type=int, default=10)
+    p.add_argument("--segmentation", action="append", default=[], metavar="NAME=VALUE",
+                   help="a BP-AR-HMM model setting for learning, repeatable (as lfd learn's); overrides the task's own")
     p.add_argument("--iterations", type=int, default=1000)
     p.add_argument("--timeout", type=float, default=180.0, help="seconds per trial")
     p.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
@@ -66,7 +78,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 class Graph:
     """The node processes of one run, and an rclpy node of this process to talk to them."""
 
-    def __init__(self, out: pathlib.Path, scene: str, gui: bool, bridge: dict | None = None) -> None:
+    def __init__(self, out: pathlib.Path, scene: str, gui: bool, bridge: dict | None = None,
+                 learning: dict | None = None) -> None:
         import rclpy
 
         from lfd_executive.processes import NodeProcess
@@ -81,7 +94,7 @@ class Graph:
             start("lfd_sim_bridge", "sim_bridge_node", scene=scene, gui=gui, **(bridge or {})),
             start("lfd_sim_bridge", "demo_recorder_node", bag_dir=str(out / "corrections")),
             start("lfd_executive", "dmp_planner_node"),
-            start("lfd_executive", "learning_node"),
+            start("lfd_executive", "learning_node", **(learning or {})),
             start("lfd_executive", "executive_node", corrections_dir=str(out / "corrections")),
         ]
         waits = {
@@ -200,12 +213,13 @@ def run(args: argparse.Namespace) -> int:
     try:
         scene_name, configurations = load_configurations(args.configurations or task["configurations"])
         base_scene = load_scene(scene_name or task["scene"])
+        settings = {**task.get("segmentation", {}), **parse_settings(args.segmentation)}
     except DataError as exc:
         print(f"lfd demo: {exc}", file=sys.stderr)
         return 1
     print(f"lfd demo: task {args.task}, method {args.method}, seed {args.seed}, {len(configurations)} configurations; "
           f"output {out}", flush=True)
-    graph = Graph(out, base_scene.name, args.gui, task.get("bridge"))
+    graph = Graph(out, base_scene.name, args.gui, task.get("bridge"), learning=settings)
     try:
         # -- learn ----------------------------------------------------------------------------
         if args.model:
@@ -214,7 +228,8 @@ def run(args: argparse.Namespace) -> int:
         else:
             model_dir = out / "model"
             bags = [str(pathlib.Path(b).resolve()) for b in (args.bags or [ROOT / task["bags"]])]
-            print(f"learning from {', '.join(bags)} ({args.chains} chains x {args.iterations} iterations) ...", flush=True)
+            print(f"learning from {', '.join(bags)} ({args.chains} chains x {args.iterations} iterations"
+                  + "".join(f", {k}={v}" for k, v in settings.items()) + ") ...", flush=True)
             t0 = time.monotonic()
             res = graph.call(LearnTask, "/lfd/learn_task", LearnTask.Request(
                 bag_paths=bags, model_dir=str(model_dir), overwrite=True, chains=args.chains,
@@ -271,7 +286,8 @@ def run(args: argparse.Namespace) -> int:
                   f"[{len(res.executed)} primitives, {trial['duration_s']} s]", flush=True)
     finally:
         graph.close()
-    report = write_report(out, args, model_dir, trials, learn_message, time.monotonic() - t_start)
+    report = write_report(out, args, model_dir, trials, learn_message, time.monotonic() - t_start,
+                          settings=settings if not args.model else {})
     print(f"\n{report['successes']} / {report['trials_total']} trials succeeded "
           f"({sum(t['status'] == 'unreachable' for t in trials)} unreachable) in {report['wall_time_s']:.0f} s")
     print(f"report: {out / 'report.md'} and {out / 'report.json'}")
@@ -287,7 +303,7 @@ def _jsonable(v):
 
 
 def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[dict], learn_message: str,
-                 wall: float) -> dict:
+                 wall: float, settings: dict | None = None) -> dict:
     figures = {}
     for name, title in (("segmentation.png", "Segmentation (thesis Fig. 4.4 style)"),
                         ("fsa_basic.png", "FSA before semantic splitting (Fig. 5.3a style)"),
@@ -301,13 +317,14 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
                 figures[title] = f"model/{name}"
     report = {
         "task": args.task, "method": args.method, "seed": args.seed, "chains": args.chains, "iterations": args.iterations,
-        "model_dir": str(model_dir), "learning": learn_message,
+        "segmentation_settings": dict(settings or {}), "model_dir": str(model_dir), "learning": learn_message,
         "trials": trials, "successes": sum(1 for t in trials if t["success"]), "trials_total": len(trials),
         "unreachable": sum(1 for t in trials if t["status"] == "unreachable"), "wall_time_s": round(wall, 1),
     }
     (out / "report.json").write_text(json.dumps(report, indent=1))
     lines = [f"# lfd demo: {args.task}", "",
-             f"- method: **{args.method}**, seed {args.seed}, {args.chains} chains x {args.iterations} iterations",
+             f"- method: **{args.method}**, seed {args.seed}, {args.chains} chains x {args.iterations} iterations"
+             + "".join(f", {k}={v}" for k, v in (settings or {}).items()),
              f"- {learn_message}",
              f"- **{report['successes']} / {report['trials_total']} trials succeeded** "
              f"({report['unreachable']} unreachable), wall time {wall:.0f} s", "",

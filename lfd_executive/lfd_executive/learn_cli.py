@@ -20,6 +20,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="master seed (reported; same seed, same model)")
     p.add_argument("--jobs", type=int, default=0, help="parallel chain processes (default: all cores)")
     p.add_argument("--frame-threshold", type=float, default=0.0, help="frame clustering distance in metres (default: lfd_frames')")
+    p.add_argument("--segmentation", action="append", default=[], metavar="NAME=VALUE",
+                   help="a BP-AR-HMM model setting, repeatable (lfd_segmentation.config.MODEL_PARAMETERS), e.g. "
+                        "prior_mean=identity k_precision=100 (the adjusted MNIW prior of bags/whiteboard/README.md)")
+
+
+def parse_settings(items) -> dict:
+    """["prior_mean=identity", "k_precision=100"] -> checked {name: typed value} (DataError if bad)."""
+    from lfd_segmentation.config import MODEL_PARAMETERS, config_from_parameters
+
+    raw = {}
+    for item in items:
+        for part in str(item).split():
+            name, eq, value = part.partition("=")
+            if not eq or not name:
+                raise DataError(f"segmentation setting {part!r} is not NAME=VALUE")
+            raw[name] = value
+    model = config_from_parameters(raw)
+    return {n: getattr(model, n) for n in MODEL_PARAMETERS if n in raw}
 
 
 class ProgressBar:
@@ -44,11 +62,13 @@ class ProgressBar:
 
 def run(args: argparse.Namespace) -> int:
     try:
+        settings = parse_settings(args.segmentation)
         demos = load_demonstrations(args.bags)
         config = LearningConfig(chains=args.chains, iterations=args.iterations, seed=args.seed, jobs=args.jobs,
-                                frame_threshold=args.frame_threshold)
+                                frame_threshold=args.frame_threshold, segmentation=settings)
         print(f"learning from {len(demos)} demonstrations ({', '.join(d.demo_id for d in demos)}); "
-              f"{config.chains} chains x {config.iterations} iterations, seed {config.seed}", file=sys.stderr)
+              f"{config.chains} chains x {config.iterations} iterations, seed {config.seed}"
+              + "".join(f", {k}={v}" for k, v in settings.items()), file=sys.stderr)
         bar = ProgressBar()
         model = learn_task(demos, config, progress=bar)
         root = write_model(model, args.out, overwrite=args.overwrite, progress=bar)

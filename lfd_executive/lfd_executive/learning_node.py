@@ -24,6 +24,8 @@ from lfd_data.bags import load_demonstrations
 from lfd_data.conversions import demonstration_from_msg, segmentation_to_msg
 from lfd_data.node_runner import ExclusiveJob, finish_goal, spin_node, watch_cancel
 
+from lfd_segmentation.config import MODEL_PARAMETERS, config_from_parameters, parameter_defaults
+
 from lfd_executive.learning import LearningCancelled, LearningConfig, LearningProgress, learn_task, write_model
 
 
@@ -36,6 +38,10 @@ class LearningNode(Node):
         self.declare_parameter("jobs", 0)
         self.declare_parameter("frame_threshold", 0.0)
         self.declare_parameter("dmp_basis", "fourier")
+        # the BP-AR-HMM's model settings (lfd_segmentation.config.MODEL_PARAMETERS, e.g. the MNIW
+        # prior that the thesis adjusted for simulated data), the same as segmentation_node's
+        for name, value in parameter_defaults().items():
+            self.declare_parameter(name, value)
         self._job = ExclusiveJob()
         self._progress_pub = self.create_publisher(Progress, "/lfd/learning/progress", 10)
         work = ReentrantCallbackGroup()
@@ -48,9 +54,11 @@ class LearningNode(Node):
     # -- the job ----------------------------------------------------------------------------
     def _config(self, request) -> LearningConfig:
         p = lambda name: self.get_parameter(name).value  # noqa: E731
+        model = config_from_parameters({n: p(n) for n in MODEL_PARAMETERS})       # checked: a clear error if bad
         return LearningConfig(chains=int(request.chains or p("chains")), iterations=int(request.iterations or p("iterations")),
                               seed=int(request.seed if request.seed >= 0 else p("seed")), jobs=int(p("jobs")),
-                              frame_threshold=float(p("frame_threshold")), dmp_basis=str(p("dmp_basis")))
+                              frame_threshold=float(p("frame_threshold")), dmp_basis=str(p("dmp_basis")),
+                              segmentation={n: getattr(model, n) for n in MODEL_PARAMETERS})
 
     def _learn(self, request, response, feedback=None, cancel: threading.Event | None = None):
         def progress(p: LearningProgress) -> None:

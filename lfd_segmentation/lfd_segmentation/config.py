@@ -89,3 +89,40 @@ class SegmentationConfig:
             raise DataError("initial_blocks must be >= 1")
         return self
 
+
+# The settings of the model and its preprocessing that nodes and command lines expose (names are
+# SegmentationConfig fields; the MCMC budget, chains / iterations / seed / jobs, is set separately).
+MODEL_PARAMETERS = ("ar_order", "affine", "nu_offset", "sigma_scale", "k_precision", "prior_mean", "ibp_mass",
+                    "transition_gamma", "sticky_kappa", "resample_hyperparameters", "smoothing_radius",
+                    "min_diff_std")
+
+
+def parameter_defaults(names=MODEL_PARAMETERS) -> dict:
+    """{name: default} of SegmentationConfig fields, e.g. for ``declare_parameter``."""
+    defaults = SegmentationConfig()
+    return {n: getattr(defaults, n) for n in names}
+
+
+def config_from_parameters(values: dict, **fields) -> SegmentationConfig:
+    """A checked SegmentationConfig from ``values`` (field name -> value, as strings from a command
+    line or typed from ROS parameters; unknown names are an error), plus explicit ``fields``."""
+    from lfd_data import DataError
+
+    types = {f.name: f.type for f in dataclasses.fields(SegmentationConfig)}
+    kw = {}
+    for name, value in values.items():
+        if name not in types or name not in MODEL_PARAMETERS:
+            raise DataError(f"unknown segmentation setting {name!r} (known: {', '.join(MODEL_PARAMETERS)})")
+        default = getattr(SegmentationConfig, name)
+        try:
+            if isinstance(default, bool):
+                if isinstance(value, str):
+                    if value.lower() not in ("true", "false", "1", "0"):
+                        raise ValueError(value)
+                    value = value.lower() in ("true", "1")
+                kw[name] = bool(value)
+            else:
+                kw[name] = type(default)(value)
+        except (TypeError, ValueError):
+            raise DataError(f"segmentation setting {name}={value!r} is not a {type(default).__name__}") from None
+    return SegmentationConfig(**{**kw, **fields}).check()

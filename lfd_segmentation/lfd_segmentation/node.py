@@ -26,19 +26,13 @@ from lfd_msgs.srv import SegmentDemonstrations
 
 from lfd_data import DataError
 from lfd_data.node_runner import ExclusiveJob, finish_goal, spin_node
-from lfd_segmentation.config import SegmentationConfig
+from lfd_segmentation.config import MODEL_PARAMETERS, SegmentationConfig, config_from_parameters, parameter_defaults
 from lfd_segmentation.core import SegmentationProgress, segment_demonstrations
 from lfd_segmentation.sampler import SegmentationCancelled
 
 _DEFAULTS = SegmentationConfig()
-_PARAMS = {
-    "chains": _DEFAULTS.chains, "iterations": _DEFAULTS.iterations, "jobs": _DEFAULTS.jobs, "seed": _DEFAULTS.seed,
-    "ar_order": _DEFAULTS.ar_order, "affine": _DEFAULTS.affine, "nu_offset": _DEFAULTS.nu_offset,
-    "sigma_scale": _DEFAULTS.sigma_scale, "k_precision": _DEFAULTS.k_precision, "ibp_mass": _DEFAULTS.ibp_mass,
-    "transition_gamma": _DEFAULTS.transition_gamma, "sticky_kappa": _DEFAULTS.sticky_kappa,
-    "resample_hyperparameters": _DEFAULTS.resample_hyperparameters, "smoothing_radius": _DEFAULTS.smoothing_radius,
-    "min_diff_std": _DEFAULTS.min_diff_std, "progress_every": _DEFAULTS.progress_every,
-}
+_PARAMS = {"chains": _DEFAULTS.chains, "iterations": _DEFAULTS.iterations, "jobs": _DEFAULTS.jobs, "seed": _DEFAULTS.seed,
+           **parameter_defaults(), "progress_every": _DEFAULTS.progress_every}
 
 
 class SegmentationNode(Node):
@@ -60,16 +54,11 @@ class SegmentationNode(Node):
     # -- configuration -----------------------------------------------------------------------------
     def _config(self, request) -> SegmentationConfig:
         p = {n: self.get_parameter(n).value for n in _PARAMS}
-        cfg = SegmentationConfig(
+        return config_from_parameters(
+            {n: p[n] for n in MODEL_PARAMETERS},
             chains=int(request.chains or p["chains"]), iterations=int(request.iterations or p["iterations"]),
             seed=int(p["seed"] if request.seed == -1 else request.seed), jobs=int(p["jobs"]),
-            ar_order=int(p["ar_order"]), affine=bool(p["affine"]), nu_offset=float(p["nu_offset"]),
-            sigma_scale=float(p["sigma_scale"]), k_precision=float(p["k_precision"]), ibp_mass=float(p["ibp_mass"]),
-            transition_gamma=float(p["transition_gamma"]), sticky_kappa=float(p["sticky_kappa"]),
-            resample_hyperparameters=bool(p["resample_hyperparameters"]),
-            smoothing_radius=int(p["smoothing_radius"]), min_diff_std=float(p["min_diff_std"]),
             progress_every=max(1, int(p["progress_every"])))
-        return cfg.check()
 
     def _demos(self, request):
         from lfd_data.conversions import demonstration_from_msg

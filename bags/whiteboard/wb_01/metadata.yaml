@@ -8,41 +8,41 @@ rosbag2_bagfile_information:
     lfd.object_ids: marker_holder,checkbox_robot,checkbox_male,checkbox_female
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
-    lfd.start_ns: '2400000000'
+    lfd.start_ns: '5000000000'
     lfd.state: complete
     lfd.task_name: whiteboard
   duration:
-    nanoseconds: 8962500000
+    nanoseconds: 13200000000
   files:
   - duration:
-      nanoseconds: 8962500000
-    message_count: 275
+      nanoseconds: 13200000000
+    message_count: 394
     path: wb_01.mcap
     starting_time:
-      nanoseconds_since_epoch: 2400000000
-  message_count: 275
+      nanoseconds_since_epoch: 5000000000
+  message_count: 394
   relative_file_paths:
   - wb_01.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 2400000000
+    nanoseconds_since_epoch: 5000000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 49
+  - message_count: 70
     topic_metadata:
       name: /fiducials
       offered_qos_profiles: []
       serialization_format: cdr
       type: lfd_msgs/msg/ObjectPoseArray
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 180
+  - message_count: 265
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 45
+  - message_count: 58
     topic_metadata:
       name: /lfd/active_arm
       offered_qos_profiles: []

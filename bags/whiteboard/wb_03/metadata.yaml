@@ -8,41 +8,41 @@ rosbag2_bagfile_information:
     lfd.object_ids: marker_holder,checkbox_robot,checkbox_male,checkbox_female
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
-    lfd.start_ns: '21941666667'
+    lfd.start_ns: '33600000000'
     lfd.state: complete
     lfd.task_name: whiteboard
   duration:
-    nanoseconds: 10458333333
+    nanoseconds: 13800000000
   files:
   - duration:
-      nanoseconds: 10458333333
-    message_count: 318
+      nanoseconds: 13800000000
+    message_count: 420
     path: wb_03.mcap
     starting_time:
-      nanoseconds_since_epoch: 21941666667
-  message_count: 318
+      nanoseconds_since_epoch: 33600000000
+  message_count: 420
   relative_file_paths:
   - wb_03.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 21941666667
+    nanoseconds_since_epoch: 33600000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 56
+  - message_count: 73
     topic_metadata:
       name: /fiducials
       offered_qos_profiles: []
       serialization_format: cdr
       type: lfd_msgs/msg/ObjectPoseArray
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 209
+  - message_count: 277
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 52
+  - message_count: 69
     topic_metadata:
       name: /lfd/active_arm
       offered_qos_profiles: []

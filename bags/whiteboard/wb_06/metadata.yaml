@@ -8,41 +8,41 @@ rosbag2_bagfile_information:
     lfd.object_ids: marker_holder,checkbox_robot,checkbox_male,checkbox_female
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
-    lfd.start_ns: '52800000000'
+    lfd.start_ns: '75400000000'
     lfd.state: complete
     lfd.task_name: whiteboard
   duration:
-    nanoseconds: 8462500000
+    nanoseconds: 11241666667
   files:
   - duration:
-      nanoseconds: 8462500000
-    message_count: 261
+      nanoseconds: 11241666667
+    message_count: 345
     path: wb_06.mcap
     starting_time:
-      nanoseconds_since_epoch: 52800000000
-  message_count: 261
+      nanoseconds_since_epoch: 75400000000
+  message_count: 345
   relative_file_paths:
   - wb_06.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 52800000000
+    nanoseconds_since_epoch: 75400000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 47
+  - message_count: 61
     topic_metadata:
       name: /fiducials
       offered_qos_profiles: []
       serialization_format: cdr
       type: lfd_msgs/msg/ObjectPoseArray
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 170
+  - message_count: 226
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 43
+  - message_count: 57
     topic_metadata:
       name: /lfd/active_arm
       offered_qos_profiles: []

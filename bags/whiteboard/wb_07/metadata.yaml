@@ -8,34 +8,34 @@ rosbag2_bagfile_information:
     lfd.object_ids: marker_holder,checkbox_robot,checkbox_male,checkbox_female
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
-    lfd.start_ns: '3200000000'
+    lfd.start_ns: '3600000000'
     lfd.state: complete
     lfd.task_name: whiteboard
   duration:
-    nanoseconds: 8183333333
+    nanoseconds: 9800000000
   files:
   - duration:
-      nanoseconds: 8183333333
-    message_count: 250
+      nanoseconds: 9800000000
+    message_count: 291
     path: wb_07.mcap
     starting_time:
-      nanoseconds_since_epoch: 3200000000
-  message_count: 250
+      nanoseconds_since_epoch: 3600000000
+  message_count: 291
   relative_file_paths:
   - wb_07.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 3200000000
+    nanoseconds_since_epoch: 3600000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 45
+  - message_count: 53
     topic_metadata:
       name: /fiducials
       offered_qos_profiles: []
       serialization_format: cdr
       type: lfd_msgs/msg/ObjectPoseArray
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 164
+  - message_count: 197
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
