@@ -27,7 +27,13 @@ import sys
 import threading
 from typing import Callable, Iterator, TypeVar
 
+from lfd_data.model import DataError
+
 R = TypeVar("R")
+
+#: What a node's constructor raises for bad parameters or unreadable scene/bag files: the
+#: ``startup_errors`` of the sim bridge and the recorder (message on stderr, exit code 1).
+PARAMETER_ERRORS: tuple[type[BaseException], ...] = (DataError, ValueError, RuntimeError, OSError)
 
 
 def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "multi", num_threads: int | None = None,

@@ -32,8 +32,8 @@ Services ``/lfd/stop`` (std_srvs/Trigger: hold at once, ends any trajectory or t
   :func:`lfd_sim_bridge.teacher.scripted_demonstration` executed in the sim; answers when done).
 
 Parameters: ``scene`` (built-in name or YAML path), ``physics_hz`` (240), ``joint_state_hz``
-(50), ``fiducial_hz`` (5), ``ground_truth_hz`` (0 = the same as ``fiducial_hz``), ``gui`` (false), ``seed`` (0; the teacher's default seed),
-``real_time_factor`` (0 = as fast as possible, 1 = real time), ``fiducial_noise`` (true),
+(50), ``fiducial_hz`` (5), ``ground_truth_hz`` (0 = the same as ``fiducial_hz``), ``gui`` (false),
+``seed`` (0; the teacher's default seed), ``real_time_factor`` (0 = as fast as possible, 1 = real time), ``fiducial_noise`` (true),
 ``fiducial_max_reprojection_error`` (0.3 px: detections whose mean corner reprojection error is
 larger are dropped. A marker partly hidden by the arm can still be decoded with mislocated
 corners, and its pose is then off by centimetres; in the whiteboard demonstrations such
@@ -59,7 +59,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from lfd_data import ARM_LEFT, ARM_NAMES, ARM_RIGHT, DataError
 from lfd_data.conversions import duration_from_msg, pose_from_msg, pose_to_msg
-from lfd_data.node_runner import spin_node
+from lfd_data.node_runner import PARAMETER_ERRORS, spin_node
 from lfd_msgs.action import ExecuteTrajectory
 from lfd_msgs.msg import ExecutionStatus, GripperCommand, ObjectPose, ObjectPoseArray
 from lfd_msgs.srv import ResetScene, RunTeacher
@@ -494,11 +494,9 @@ class SimBridgeNode(Node):
 
 
 def main(args=None) -> None:
-    code = spin_node(SimBridgeNode, args, executor="multi", num_threads=4, program="sim_bridge_node",
-                     startup_errors=(DataError, ValueError, RuntimeError, OSError),  # bad parameters: exit 1
-                     before_destroy=SimBridgeNode.shutdown)
-    if code:
-        sys.exit(code)
+    if spin_node(SimBridgeNode, args, executor="multi", num_threads=4, program="sim_bridge_node",
+                 startup_errors=PARAMETER_ERRORS, before_destroy=SimBridgeNode.shutdown):
+        sys.exit(1)   # bad parameters (said on stderr)
 
 
 if __name__ == "__main__":

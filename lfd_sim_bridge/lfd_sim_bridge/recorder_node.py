@@ -58,7 +58,7 @@ from std_msgs.msg import UInt8
 
 from lfd_data import DataError, bags
 from lfd_data.conversions import time_from_msg
-from lfd_data.node_runner import spin_node
+from lfd_data.node_runner import PARAMETER_ERRORS, spin_node
 from lfd_msgs.msg import ObjectPoseArray
 from lfd_msgs.srv import StartRecording, StopRecording
 from lfd_sim_bridge import recording as rec
@@ -393,11 +393,9 @@ def main(args=None) -> None:
     # One thread: rclpy's MultiThreadedExecutor spins while a callback group is busy, a whole
     # core at 150 joint states/s (rtf 3), and a recorder that cannot keep up falls behind for
     # good; here a joint state costs ~0.3 ms. The stop service's waiting runs in a thread.
-    code = spin_node(DemoRecorderNode, args, executor="single", program="demo_recorder_node",
-                     startup_errors=(DataError, ValueError, RuntimeError, OSError),  # bad parameters: exit 1
-                     before_destroy=DemoRecorderNode.shutdown)
-    if code:
-        sys.exit(code)
+    if spin_node(DemoRecorderNode, args, executor="single", program="demo_recorder_node",
+                 startup_errors=PARAMETER_ERRORS, before_destroy=DemoRecorderNode.shutdown):
+        sys.exit(1)   # bad parameters (said on stderr)
 
 
 if __name__ == "__main__":
