@@ -195,3 +195,24 @@ def test_an_arm_active_for_a_single_step_is_not_modelled_and_does_not_fail():
     assert all(d.arm == ARM_LEFT for d in seg.demos)
     left = seg.for_demo("demo0", ARM_LEFT)
     assert left.labels[100] == -1 and all(s.end < 100 or s.start > 100 for s in left.segments)
+
+
+def test_model_settings_from_parameters_are_typed_and_checked():
+    """One home for the settings nodes and command lines expose (config.MODEL_PARAMETERS)."""
+    from lfd_segmentation.config import MODEL_PARAMETERS, config_from_parameters, parameter_defaults
+
+    defaults = parameter_defaults()
+    assert set(defaults) == set(MODEL_PARAMETERS) and defaults["prior_mean"] == "zero" and defaults["k_precision"] == 1.0
+    cfg = config_from_parameters({"prior_mean": "identity", "k_precision": "100", "affine": "false", "ar_order": "2"},
+                                 chains=3, seed=7)
+    assert (cfg.prior_mean, cfg.k_precision, cfg.affine, cfg.ar_order, cfg.chains, cfg.seed) == ("identity", 100.0, False, 2, 3, 7)
+    assert isinstance(cfg.k_precision, float) and isinstance(cfg.ar_order, int)
+    assert config_from_parameters(defaults) == SegmentationConfig()
+    with pytest.raises(DataError, match="unknown segmentation setting 'kappa'"):
+        config_from_parameters({"kappa": 3})
+    with pytest.raises(DataError, match="k_precision='lots' is not a float"):
+        config_from_parameters({"k_precision": "lots"})
+    with pytest.raises(DataError, match="prior_mean must be"):
+        config_from_parameters({"prior_mean": "one"})
+    with pytest.raises(DataError, match="affine='maybe'"):
+        config_from_parameters({"affine": "maybe"})
