@@ -17,7 +17,7 @@ def generate_launch_description():
         DeclareLaunchArgument("publish_clock", default_value="true"),
         Node(package="lfd_sim_bridge", executable="bag_player_node", name="bag_player", output="screen",
              parameters=[{
-                 "bag": LaunchConfiguration("bag"),
+                 "bag": ParameterValue(LaunchConfiguration("bag"), value_type=str),
                  "rate": ParameterValue(LaunchConfiguration("rate"), value_type=float),
                  "loop": ParameterValue(LaunchConfiguration("loop"), value_type=bool),
                  "publish_clock": ParameterValue(LaunchConfiguration("publish_clock"), value_type=bool),

@@ -2,7 +2,7 @@
 
     ros2 launch lfd_sim_bridge sim_recording.launch.py scene:=whiteboard bag_dir:=~/lfd_bags
     ros2 service call /lfd/reset_scene lfd_msgs/srv/ResetScene "{}"
-    ros2 service call /lfd/start_recording lfd_msgs/srv/StartRecording "{task_name: whiteboard, required_objects: [marker_holder]}"
+    ros2 service call /lfd/start_recording lfd_msgs/srv/StartRecording "{task_name: whiteboard, required_objects: [marker_holder, checkbox_robot, checkbox_male, checkbox_female]}"
     ros2 service call /lfd/run_teacher lfd_msgs/srv/RunTeacher "{task_name: whiteboard}"
     ros2 service call /lfd/stop_recording lfd_msgs/srv/StopRecording "{}"
 """
@@ -24,7 +24,7 @@ def generate_launch_description():
         *[DeclareLaunchArgument(k, default_value=v) for k, v in args.items()],
         Node(package="lfd_sim_bridge", executable="sim_bridge_node", name="sim_bridge", output="screen",
              parameters=[{
-                 "scene": c["scene"],
+                 "scene": ParameterValue(c["scene"], value_type=str),
                  "physics_hz": ParameterValue(c["physics_hz"], value_type=float),
                  "joint_state_hz": ParameterValue(c["joint_state_hz"], value_type=float),
                  "fiducial_hz": ParameterValue(c["fiducial_hz"], value_type=float),
@@ -35,9 +35,9 @@ def generate_launch_description():
              }]),
         Node(package="lfd_sim_bridge", executable="demo_recorder_node", name="demo_recorder", output="screen",
              parameters=[{
-                 "bag_dir": c["bag_dir"],
+                 "bag_dir": ParameterValue(c["bag_dir"], value_type=str),
                  "rate_hz": ParameterValue(c["rate_hz"], value_type=float),
-                 "smoothing": c["smoothing"],
+                 "smoothing": ParameterValue(c["smoothing"], value_type=str),
                  "raw_joint_state_hz": ParameterValue(c["raw_joint_state_hz"], value_type=float),
              }]),
     ])
