@@ -284,3 +284,21 @@ def test_user_configurations_report_unreachable_ones_as_such(demo_run, tmp_path)
     assert "out of the left arm's reach" in report["trials"][0]["detail"]
     assert report["successes"] == 1 and report["trials_total"] == 2 and report["unreachable"] == 1
     assert proc.returncode == 3, "not every trial succeeded: the exit status says so"
+
+
+def test_lfd_demo_whiteboard_draws_the_x_in_the_three_novel_configurations(tmp_path):
+    """`lfd demo --task whiteboard` (thesis Ch. 4.5.3): learned from the shipped whiteboard bags with
+    their adjusted MNIW prior (the task's setting, passed to learning_node as ROS parameters), and
+    replayed with Algorithm 4 in 3 novel configurations: an X in the "robot" box and no mark in the
+    others, judged from the simulator's ground truth of the pen."""
+    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--task", "whiteboard", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=900, env=_own_domain())
+    print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["task"] == "whiteboard" and report["trials_total"] == 3
+    assert report["segmentation_settings"] == {"prior_mean": "identity", "k_precision": 100.0}
+    failed = [(t["configuration"], t["detail"]) for t in report["trials"] if not t["success"]]
+    assert report["successes"] == 3, failed
+    for t in report["trials"]:
+        assert "an X in the robot box" in t["detail"] and "nothing in the male / female boxes" in t["detail"]
+    assert proc.returncode == 0
