@@ -36,6 +36,7 @@ import numpy as np
 from lfd_data import DataError
 
 from lfd_executive.learn_cli import parse_settings
+from lfd_executive.replay import METHODS
 
 ROOT = pathlib.Path(os.environ.get("LFD_ROOT") or pathlib.Path(__file__).resolve().parents[2])
 DATA = pathlib.Path(__file__).resolve().parent / "data"
@@ -60,9 +61,11 @@ TASKS = {
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="demo_out", help="output directory (report, model, logs); default demo_out")
     p.add_argument("--task", choices=sorted(TASKS), default="pick_and_place")
-    p.add_argument("--method", default="fixed-order", choices=["fixed-order", "fsa-split", "fsa-basic", "asm"],
+    p.add_argument("--method", default="fixed-order", choices=METHODS,
                    help="sequencing method: default fixed-order, thesis Algorithm 4, the method of its pick-and-place "
                         "and whiteboard experiments (Ch. 4.5); the FSA methods of Ch. 5 and the ASM baseline for comparison")
+    p.add_argument("--compare-methods", action="store_true",
+                   help="also replay every other sequencing method on the same trials (thesis Table 5.1 style comparison)")
     p.add_argument("--configurations", metavar="FILE.yaml", help="trial configurations (scene format); default: 5 novel ones")
     p.add_argument("--bags", nargs="+", help="demonstration bags to learn from (default: the shipped ones of the task)")
     p.add_argument("--model", help="replay an existing model directory instead of learning")
@@ -198,11 +201,52 @@ def reachable(task: str, scene, kinematics) -> tuple[bool, str]:
     return True, ""
 
 
-def run(args: argparse.Namespace) -> int:
+def run_trial(graph, truth, args, model_dir, base_scene, config: dict, number: int, method: str, kinematics) -> dict:
+    """One trial: reset the scene to ``config``, replay with ``method`` over DDS, judge it physically."""
     from lfd_msgs.msg import SceneObject
-    from lfd_msgs.srv import LearnTask, Replay, ResetScene
+    from lfd_msgs.srv import Replay, ResetScene
 
     from lfd_data.conversions import pose_to_msg
+
+    scene = base_scene.with_object_poses(config)
+    label = ", ".join(f"{k} ({v['position'][0]:.2f}, {v['position'][1]:.2f})" if isinstance(v, dict) else k
+                      for k, v in config.items())
+    trial = {"configuration": number, "label": label, "method": method,
+             "objects": {k: _jsonable(v) for k, v in config.items()}}
+    ok_reach, why = reachable(args.task, scene, kinematics)
+    if not ok_reach:
+        trial.update(success=False, status="unreachable", detail=why, primitives=[], duration_s=0.0)
+        return trial
+    objects = [SceneObject(object_id=o.id, pose=pose_to_msg(o.pose)) for o in scene.objects if o.id in config]
+    reset = graph.call(ResetScene, "/lfd/reset_scene", ResetScene.Request(scene="", objects=objects), timeout=60)
+    if not reset.success:
+        trial.update(success=False, status="error", detail=f"reset failed: {reset.message}", primitives=[], duration_s=0.0)
+        return trial
+    t0 = time.monotonic()
+    truth.start_trace()
+    res = graph.call(Replay, "/lfd/replay", Replay.Request(model_dir=str(model_dir), method=method,
+                                                           timeout=args.timeout), timeout=args.timeout + 60)
+    poses = truth.fresh(graph.node, settle=1.0)
+    trace = truth.stop_trace()
+    if args.task == "whiteboard":
+        from lfd_executive.whiteboard import judge_whiteboard
+
+        judged, detail = judge_whiteboard(scene, trace)
+        detail += f" [{len(trace)} ground-truth samples]"
+    else:
+        judged, detail = judge_pick_and_place(scene, poses)
+    success = bool(res.success and judged)
+    trial.update(success=success, status="success" if success else "failure",
+                 detail=(detail if res.success else f"replay: {res.message}; {detail}"),
+                 duration_s=round(time.monotonic() - t0, 1),
+                 primitives=[{"node": p.node, "exemplar": p.exemplar, "frame": p.coordinate_frame,
+                              "success": p.success, "detail": p.detail} for p in res.executed])
+    return trial
+
+
+def run(args: argparse.Namespace) -> int:
+    from lfd_msgs.srv import LearnTask
+
     from lfd_sim_bridge.kinematics import Pr2Kinematics
     from lfd_sim_bridge.scene import load_configurations, load_scene
 
@@ -246,48 +290,31 @@ def run(args: argparse.Namespace) -> int:
         truth = GroundTruth(graph.node)
         trials = []
         for i, config in enumerate(configurations, 1):
-            scene = base_scene.with_object_poses(config)
-            label = ", ".join(f"{k} ({v['position'][0]:.2f}, {v['position'][1]:.2f})" if isinstance(v, dict) else k
-                              for k, v in config.items())
-            trial = {"configuration": i, "objects": {k: _jsonable(v) for k, v in config.items()}}
-            ok_reach, why = reachable(args.task, scene, kinematics)
-            if not ok_reach:
-                trial.update(success=False, status="unreachable", detail=why, primitives=[], duration_s=0.0)
-                trials.append(trial)
-                print(f"trial {i}: UNREACHABLE - {why}", flush=True)
-                continue
-            objects = [SceneObject(object_id=o.id, pose=pose_to_msg(o.pose)) for o in scene.objects if o.id in config]
-            reset = graph.call(ResetScene, "/lfd/reset_scene", ResetScene.Request(scene="", objects=objects), timeout=60)
-            if not reset.success:
-                trial.update(success=False, status="error", detail=f"reset failed: {reset.message}", primitives=[], duration_s=0.0)
-                trials.append(trial)
-                continue
-            t0 = time.monotonic()
-            truth.start_trace()
-            res = graph.call(Replay, "/lfd/replay", Replay.Request(model_dir=str(model_dir), method=args.method,
-                                                                   timeout=args.timeout), timeout=args.timeout + 60)
-            poses = truth.fresh(graph.node, settle=1.0)
-            trace = truth.stop_trace()
-            if args.task == "whiteboard":
-                from lfd_executive.whiteboard import judge_whiteboard
-
-                judged, detail = judge_whiteboard(scene, trace)
-                detail += f" [{len(trace)} ground-truth samples]"
-            else:
-                judged, detail = judge_pick_and_place(scene, poses)
-            success = bool(res.success and judged)
-            trial.update(success=success, status="success" if success else "failure",
-                         detail=(detail if res.success else f"replay: {res.message}; {detail}"),
-                         duration_s=round(time.monotonic() - t0, 1),
-                         primitives=[{"node": p.node, "exemplar": p.exemplar, "frame": p.coordinate_frame,
-                                      "success": p.success, "detail": p.detail} for p in res.executed])
+            trial = run_trial(graph, truth, args, model_dir, base_scene, config, i, args.method, kinematics)
             trials.append(trial)
-            print(f"trial {i} ({label}): {'SUCCESS' if success else 'FAILURE'} - {trial['detail']} "
-                  f"[{len(res.executed)} primitives, {trial['duration_s']} s]", flush=True)
+            if trial["status"] == "unreachable":
+                print(f"trial {i}: UNREACHABLE - {trial['detail']}", flush=True)
+            else:
+                print(f"trial {i} ({trial['label']}): {trial['status'].upper()} - {trial['detail']} "
+                      f"[{len(trial['primitives'])} primitives, {trial['duration_s']} s]", flush=True)
+        # -- the other sequencing methods on the same trials (--compare-methods) ----------------
+        comparison = {}
+        if args.compare_methods:
+            comparison[args.method] = [t["success"] for t in trials]
+            for method in [m for m in METHODS if m != args.method]:
+                results = []
+                for i, config in enumerate(configurations, 1):
+                    if trials[i - 1]["status"] == "unreachable":
+                        results.append(False)
+                        continue
+                    t = run_trial(graph, truth, args, model_dir, base_scene, config, i, method, kinematics)
+                    results.append(t["success"])
+                    print(f"  {method}, trial {i}: {t['status'].upper()} - {t['detail']}", flush=True)
+                comparison[method] = results
     finally:
         graph.close()
     report = write_report(out, args, model_dir, trials, learn_message, time.monotonic() - t_start,
-                          settings=settings if not args.model else {})
+                          settings=settings if not args.model else {}, comparison=comparison)
     print(f"\n{report['successes']} / {report['trials_total']} trials succeeded "
           f"({sum(t['status'] == 'unreachable' for t in trials)} unreachable) in {report['wall_time_s']:.0f} s")
     print(f"report: {out / 'report.md'} and {out / 'report.json'}")
@@ -303,7 +330,7 @@ def _jsonable(v):
 
 
 def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[dict], learn_message: str,
-                 wall: float, settings: dict | None = None) -> dict:
+                 wall: float, settings: dict | None = None, comparison: dict | None = None) -> dict:
     figures = {}
     for name, title in (("segmentation.png", "Segmentation (thesis Fig. 4.4 style)"),
                         ("fsa_basic.png", "FSA before semantic splitting (Fig. 5.3a style)"),
@@ -321,6 +348,8 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
         "trials": trials, "successes": sum(1 for t in trials if t["success"]), "trials_total": len(trials),
         "unreachable": sum(1 for t in trials if t["status"] == "unreachable"), "wall_time_s": round(wall, 1),
     }
+    if comparison:
+        report["comparison"] = {m: {"successes": int(sum(r)), "trials": [bool(x) for x in r]} for m, r in comparison.items()}
     (out / "report.json").write_text(json.dumps(report, indent=1))
     lines = [f"# lfd demo: {args.task}", "",
              f"- method: **{args.method}**, seed {args.seed}, {args.chains} chains x {args.iterations} iterations"
@@ -334,6 +363,13 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
         prims = ", ".join(f"{p['node']}/{p['frame']}" for p in t["primitives"])
         lines.append(f"| {t['configuration']} | {objs} | {t['status']} | {t['detail']} | {prims} |")
     lines.append("")
+    if comparison:
+        lines += ["## Sequencing methods on the same trials", "",
+                  "| method | " + " | ".join(f"trial {t['configuration']}" for t in trials) + " | successes |",
+                  "|---|" + "---|" * (len(trials) + 1)]
+        for m, r in comparison.items():
+            lines.append(f"| {m} | " + " | ".join("success" if x else "failure" for x in r) + f" | {sum(r)} / {len(r)} |")
+        lines.append("")
     for title, path in figures.items():
         lines += [f"## {title}", "", f"![{title}]({path})", ""]
     (out / "report.md").write_text("\n".join(lines))

@@ -7,6 +7,7 @@ import time
 
 from lfd_data import DataError
 from lfd_data.bags import load_demonstrations
+from lfd_segmentation.config import parse_settings
 
 from lfd_executive.learning import LearningCancelled, LearningConfig, LearningProgress, learn_task, write_model
 
@@ -23,21 +24,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--segmentation", action="append", default=[], metavar="NAME=VALUE",
                    help="a BP-AR-HMM model setting, repeatable (lfd_segmentation.config.MODEL_PARAMETERS), e.g. "
                         "prior_mean=identity k_precision=100 (the adjusted MNIW prior of bags/whiteboard/README.md)")
-
-
-def parse_settings(items) -> dict:
-    """["prior_mean=identity", "k_precision=100"] -> checked {name: typed value} (DataError if bad)."""
-    from lfd_segmentation.config import MODEL_PARAMETERS, config_from_parameters
-
-    raw = {}
-    for item in items:
-        for part in str(item).split():
-            name, eq, value = part.partition("=")
-            if not eq or not name:
-                raise DataError(f"segmentation setting {part!r} is not NAME=VALUE")
-            raw[name] = value
-    model = config_from_parameters(raw)
-    return {n: getattr(model, n) for n in MODEL_PARAMETERS if n in raw}
 
 
 class ProgressBar:

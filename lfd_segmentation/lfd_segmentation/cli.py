@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from lfd_data import ARM_LEFT, ARM_NAMES, DataError, DemoLabels, Segmentation, segments_from_labels
-from lfd_segmentation.config import SegmentationConfig
+from lfd_segmentation.config import SegmentationConfig, parse_settings
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -26,6 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ar-order", type=int, default=d.ar_order, help=f"VAR order r (default {d.ar_order})")
     p.add_argument("--smoothing-radius", type=int, default=d.smoothing_radius,
                    help=f"moving-average radius before segmenting (default {d.smoothing_radius})")
+    p.add_argument("--segmentation", action="append", default=[], metavar="NAME=VALUE",
+                   help="a model setting, repeatable (config.MODEL_PARAMETERS), e.g. prior_mean=identity k_precision=100")
     p.add_argument("--library", metavar="FILE", help="skill library to recognise (frozen modes)")
     p.add_argument("--save-library", metavar="FILE", help="save the learned modes as a skill library")
     p.add_argument("--plot", metavar="FIG.png", help="write a Figure-4.4-style plot")
@@ -73,10 +75,11 @@ def run(args: argparse.Namespace) -> int:
     from lfd_segmentation.core import fit, segment_demonstrations
     from lfd_segmentation.library import SkillLibrary
 
-    cfg = SegmentationConfig(chains=args.chains, iterations=args.iterations, seed=args.seed, jobs=args.jobs,
-                             ar_order=args.ar_order, smoothing_radius=args.smoothing_radius)
     bar = None if args.quiet else ProgressBar()
     try:
+        cfg = SegmentationConfig(**{"chains": args.chains, "iterations": args.iterations, "seed": args.seed, "jobs": args.jobs,
+                                    "ar_order": args.ar_order, "smoothing_radius": args.smoothing_radius,
+                                    **parse_settings(args.segmentation)})
         cfg.check()
         library = SkillLibrary.load(args.library) if args.library else None
         npz = [p for p in args.inputs if str(p).endswith(".npz")]

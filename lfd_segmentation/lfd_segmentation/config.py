@@ -126,3 +126,19 @@ def config_from_parameters(values: dict, **fields) -> SegmentationConfig:
         except (TypeError, ValueError):
             raise DataError(f"segmentation setting {name}={value!r} is not a {type(default).__name__}") from None
     return SegmentationConfig(**{**kw, **fields}).check()
+
+
+def parse_settings(items) -> dict:
+    """Command-line settings, e.g. ``["prior_mean=identity", "k_precision=100"]`` (or one string with
+    several, space-separated) -> checked ``{name: typed value}``; DataError if one is bad."""
+    from lfd_data import DataError
+
+    raw = {}
+    for item in items:
+        for part in str(item).split():
+            name, eq, value = part.partition("=")
+            if not eq or not name:
+                raise DataError(f"segmentation setting {part!r} is not NAME=VALUE")
+            raw[name] = value
+    model = config_from_parameters(raw)
+    return {n: getattr(model, n) for n in MODEL_PARAMETERS if n in raw}

@@ -22,7 +22,6 @@ def _two_arm_demo(demo_id, seed):
     Y, lab = smooth_pick_and_place(seed=seed, steps_per_skill=(45, 55))
     T1 = len(Y)
     Yr, _ = smooth_pick_and_place(seed=100 + seed, steps_per_skill=(45, 55), n_skills=2)
-    T = T1 + len(Yr)
     left = np.vstack([Y, np.tile(Y[-1], (len(Yr), 1))])
     right = np.vstack([np.tile(Yr[0], (T1, 1)), Yr])
     right[:, 1] -= 0.5
