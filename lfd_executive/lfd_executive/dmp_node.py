@@ -11,8 +11,8 @@ Topics (latched: transient local)
     ``/lfd/dmp_plan_markers`` (visualization_msgs/MarkerArray, frame torso): the plan as a line
     strip (green if it reached the goal, red if not), its waypoints, the goal pose as an arrow.
 Parameters
-    ``basis`` ("fourier"), ``num_bases`` (30), ``k_gain`` (100.0): defaults for requests that
-    leave them empty; ``dt`` (0.1 s) for plan requests with dt = 0; ``goal_angle_threshold``
+    ``basis`` ("fourier"), ``num_bases`` (0: max(30, 6 per second of the demonstration)), ``k_gain``
+    (100.0): defaults for requests that leave them empty; ``dt`` (0.1 s) for plan requests with dt = 0; ``goal_angle_threshold``
     (rad, 2 deg) and ``goal_gripper_threshold`` (m, 0.002) complete the position threshold of a
     plan request.
 
