@@ -40,7 +40,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from lfd_data import DataError, Observation
 from lfd_data.conversions import duration_to_msg, pose_from_msg, pose_to_msg
-from lfd_data.node_runner import ExclusiveJob, finish_goal, spin_node, watch_cancel
+from lfd_data.node_runner import ExclusiveJob, answer_errors, finish_goal, spin_node, watch_cancel
 
 from lfd_executive.replay import METHODS, PrimitiveRecord, TaskReplayer, Unreachable, joint_plan, observation_from_joints
 from lfd_executive.task_model import TaskModel
@@ -252,13 +252,8 @@ class ExecutiveNode(Node):
     def _run_exclusive(self, fn, response):
         def work():
             self._cancel.clear()
-            try:
+            with answer_errors(response, self.get_logger()):
                 return fn(response)
-            except DataError as exc:
-                response.success, response.message = False, str(exc)
-            except Exception as exc:
-                self.get_logger().error(traceback.format_exc())
-                response.success, response.message = False, f"{type(exc).__name__}: {exc}"
             return response
 
         return self._job.run(response, "busy: a replay, correction or relearn is running", work)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import os
 import threading
-import traceback
 
 from lfd_msgs.action import LearnTask as LearnTaskAction
 from lfd_msgs.msg import Progress
@@ -22,7 +21,7 @@ from rclpy.node import Node
 from lfd_data import DataError
 from lfd_data.bags import load_demonstrations
 from lfd_data.conversions import demonstration_from_msg, segmentation_to_msg
-from lfd_data.node_runner import ExclusiveJob, finish_goal, spin_node, watch_cancel
+from lfd_data.node_runner import ExclusiveJob, answer_errors, finish_goal, spin_node, watch_cancel
 
 from lfd_segmentation.config import MODEL_PARAMETERS, config_from_parameters, parameter_defaults
 
@@ -70,7 +69,7 @@ class LearningNode(Node):
             if feedback is not None:
                 feedback(msg)
 
-        try:
+        with answer_errors(response, self.get_logger(), failed="learning failed: ", expected=(LearningCancelled,)):
             if not request.model_dir:
                 raise DataError("model_dir is empty: say where to write the model")
             if os.path.exists(os.path.join(request.model_dir, "model.json")) and not request.overwrite:
@@ -87,13 +86,6 @@ class LearningNode(Node):
             from lfd_fsa.conversions import fsa_to_msg
 
             response.fsa = fsa_to_msg(model.fsa_split)
-        except LearningCancelled as exc:
-            response.success, response.message = False, str(exc)
-        except DataError as exc:
-            response.success, response.message = False, str(exc)
-        except Exception as exc:  # never let a bad request take the node down
-            self.get_logger().error(traceback.format_exc())
-            response.success, response.message = False, f"learning failed: {type(exc).__name__}: {exc}"
         return response
 
     # -- front ends -------------------------------------------------------------------------

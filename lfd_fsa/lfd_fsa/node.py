@@ -22,7 +22,6 @@ from __future__ import annotations
 import os
 import pathlib
 import threading
-import traceback
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
@@ -30,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from lfd_data.conversions import demonstration_from_msg, observation_from_msg, segmentation_from_msg
 from lfd_data.model import DataError
-from lfd_data.node_runner import spin_node
+from lfd_data.node_runner import answer_errors, spin_node
 from lfd_msgs.msg import Fsa as FsaMsg
 from lfd_msgs.srv import BuildFsa, ClassifyNextNode
 
@@ -106,40 +105,39 @@ class FsaServer(Node):
             response.success, response.message = False, "busy: an FSA build is running; try again when it is done"
             return response
         try:
-            demos = [demonstration_from_msg(m) for m in request.demonstrations]
-            segmentation = segmentation_from_msg(request.segmentation)
-            basic = build_fsa(demos, segmentation)
-            split = self._split(basic)
-            saved = ""
-            if request.output_path:
-                out = pathlib.Path(request.output_path)
-                if not out.parent.is_dir():
-                    raise DataError(f"cannot save the FSA to {out}: folder {out.parent} does not exist")
-                split.save(out)
-                basic.save(basic_path(str(out)))
-                saved = f"; saved to {out} and {basic_path(str(out))}"
-            stamp = self.get_clock().now().nanoseconds
-            response.fsa_basic = fsa_to_msg(basic, stamp)
-            response.fsa = fsa_to_msg(split, stamp)
-            with self._state:
-                self._current, self._generation = (basic, split), self._generation + 1
-            self._fsa_pub.publish(response.fsa)
-            crit = ", ".join(f"{s.node}->{s.node_a}/{s.node_b} by {s.criterion}" for s in split.splits) or "none"
-            response.success = True
-            response.message = (f"FSA of {len(demos)} demonstrations: {len(basic.nodes) - 2} nodes before splitting, "
-                                f"{len(split.nodes) - 2} after; splits: {crit}{saved}")
-            self.get_logger().info(response.message)
-        except DataError as exc:
-            response.success, response.message = False, str(exc)
-        except Exception as exc:  # a bad request must never take the node down
-            self.get_logger().error(traceback.format_exc())
-            response.success, response.message = False, f"building the FSA failed: {type(exc).__name__}: {exc}"
+            with answer_errors(response, self.get_logger(), failed="building the FSA failed: "):
+                self._build(request, response)
         finally:
             self._busy.release()
         return response
 
+    def _build(self, request, response) -> None:
+        demos = [demonstration_from_msg(m) for m in request.demonstrations]
+        segmentation = segmentation_from_msg(request.segmentation)
+        basic = build_fsa(demos, segmentation)
+        split = self._split(basic)
+        saved = ""
+        if request.output_path:
+            out = pathlib.Path(request.output_path)
+            if not out.parent.is_dir():
+                raise DataError(f"cannot save the FSA to {out}: folder {out.parent} does not exist")
+            split.save(out)
+            basic.save(basic_path(str(out)))
+            saved = f"; saved to {out} and {basic_path(str(out))}"
+        stamp = self.get_clock().now().nanoseconds
+        response.fsa_basic = fsa_to_msg(basic, stamp)
+        response.fsa = fsa_to_msg(split, stamp)
+        with self._state:
+            self._current, self._generation = (basic, split), self._generation + 1
+        self._fsa_pub.publish(response.fsa)
+        crit = ", ".join(f"{s.node}->{s.node_a}/{s.node_b} by {s.criterion}" for s in split.splits) or "none"
+        response.success = True
+        response.message = (f"FSA of {len(demos)} demonstrations: {len(basic.nodes) - 2} nodes before splitting, "
+                            f"{len(split.nodes) - 2} after; splits: {crit}{saved}")
+        self.get_logger().info(response.message)
+
     def _on_classify(self, request, response):
-        try:
+        with answer_errors(response, self.get_logger(), failed="classification failed: "):
             method = (request.method or "fsa-split").strip().lower()
             if method not in METHODS:
                 raise DataError(f"unknown method {request.method!r}; known: {list(METHODS)}")
@@ -172,11 +170,6 @@ class FsaServer(Node):
                 response.distance = float(distance)
             response.success = True
             response.message = f"{method}: {current} -> {nxt}"
-        except DataError as exc:
-            response.success, response.message = False, str(exc)
-        except Exception as exc:
-            self.get_logger().error(traceback.format_exc())
-            response.success, response.message = False, f"classification failed: {type(exc).__name__}: {exc}"
         return response
 
 

@@ -19,12 +19,15 @@ that call it all declare ``<exec_depend>rclpy</exec_depend>``.
   ``goal_handle.is_cancel_requested`` while the job runs and calls ``on_cancel`` once.
 - :func:`finish_goal`: the goal's terminal state (canceled / succeeded / aborted), skipped
   quietly when the node is shutting down.
+- :func:`answer_errors`: a failed request answered ``success=False, message=...`` (bad input:
+  its own message; anything else: traceback logged), never a dead node.
 """
 from __future__ import annotations
 
 import contextlib
 import sys
 import threading
+import traceback
 from typing import Callable, Iterator, TypeVar
 
 from lfd_data.model import DataError
@@ -143,6 +146,30 @@ class ExclusiveJob:
                 log(message)
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
+
+
+@contextlib.contextmanager
+def answer_errors(response, logger, failed: str = "", expected: tuple[type[BaseException], ...] = ()) -> Iterator[None]:
+    """Answer an exception of the ``with`` body on ``response`` (``success=False, message=...``).
+
+    A :class:`lfd_data.DataError` (bad input: it names the demonstration / file at fault) or one
+    of ``expected`` gives its own message; any other exception is unforeseen: its traceback goes
+    to ``logger.error`` and the message is ``"<failed><Type>: <text>"``. The node keeps serving.
+    While the node shuts down (Ctrl-C: rclpy's context is gone, so a job's next publish fails)
+    the failure is the shutdown's: message "shutting down", nothing logged.
+    """
+    try:
+        yield
+    except (DataError, *expected) as exc:
+        response.success, response.message = False, str(exc)
+    except Exception as exc:  # never let a bad request take the node down
+        import rclpy
+
+        if not rclpy.ok():
+            response.success, response.message = False, "shutting down"
+            return
+        logger.error(traceback.format_exc())
+        response.success, response.message = False, f"{failed}{type(exc).__name__}: {exc}"
 
 
 class _CancelWatch:

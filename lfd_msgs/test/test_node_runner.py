@@ -12,7 +12,8 @@ import time
 
 import pytest
 
-from lfd_data.node_runner import ExclusiveJob, watch_cancel
+from lfd_data import DataError
+from lfd_data.node_runner import ExclusiveJob, answer_errors, watch_cancel
 
 
 class _Response:
@@ -64,6 +65,57 @@ def test_goal_response_rejects_while_busy_and_says_why():
     assert job.goal_response() == GoalResponse.REJECT
     assert said == ["busy"]
     job.finish()
+
+
+class _Log:
+    def __init__(self):
+        self.errors = []
+
+    def error(self, text):
+        self.errors.append(text)
+
+
+class _Cancelled(Exception):
+    pass
+
+
+@pytest.mark.parametrize("exc, message, logged", [
+    (DataError("demo_03 has NaN at step 7"), "demo_03 has NaN at step 7", False),
+    (_Cancelled("learning cancelled"), "learning cancelled", False),
+    (KeyError("pose"), "learning failed: KeyError: 'pose'", True),
+])
+def test_answer_errors_turns_an_exception_into_a_refusal(ros_context, exc, message, logged):
+    response, log = _Response(), _Log()
+    with answer_errors(response, log, failed="learning failed: ", expected=(_Cancelled,)):
+        raise exc
+    assert response.success is False and response.message == message
+    assert bool(log.errors) == logged and (not logged or "Traceback" in log.errors[0])
+
+
+def test_answer_errors_while_shutting_down_says_so_and_logs_nothing():
+    script = textwrap.dedent("""
+        from lfd_data.node_runner import answer_errors
+        class R: success, message = True, ""
+        class Log:
+            def error(self, text): print("LOGGED", text)
+        r = R()
+        with answer_errors(r, Log(), failed="learning failed: "):   # rclpy not initialised: no context
+            raise RuntimeError("cannot use Destroyable because destruction was requested")
+        print(r.success, r.message)
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False shutting down"
+
+
+def test_answer_errors_leaves_a_success_alone_and_lets_interrupts_through():
+    response, log = _Response(), _Log()
+    with answer_errors(response, log):
+        response.message = "done"
+    assert response.success and response.message == "done" and not log.errors
+    with pytest.raises(KeyboardInterrupt):
+        with answer_errors(response, log):
+            raise KeyboardInterrupt
 
 
 class _GoalHandle:
