@@ -19,6 +19,9 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <exec_depend>launch</exec_depend>       <!-- launch/*.launch.py (ros2 launch) -->
+  <exec_depend>launch_ros</exec_depend>
+
   <test_depend>python3-pytest</test_depend>
 
   <export>
