@@ -367,8 +367,8 @@ class ExecutiveNode(Node):
         return self._run_exclusive(work, response)
 
 
-def main(args=None) -> None:
-    spin_node(ExecutiveNode, args, executor="multi", num_threads=6)
+def main(args=None) -> int:
+    return spin_node(ExecutiveNode, args, executor="multi", num_threads=6)
 
 
 if __name__ == "__main__":

@@ -113,8 +113,8 @@ class LearningNode(Node):
         return result
 
 
-def main(args=None) -> None:
-    spin_node(LearningNode, args, executor="multi", num_threads=4)
+def main(args=None) -> int:
+    return spin_node(LearningNode, args, executor="multi", num_threads=4)
 
 
 if __name__ == "__main__":

@@ -173,8 +173,8 @@ class FsaServer(Node):
         return response
 
 
-def main(args=None) -> None:
-    spin_node(FsaServer, args, executor="multi", num_threads=4)
+def main(args=None) -> int:
+    return spin_node(FsaServer, args, executor="multi", num_threads=4)
 
 
 if __name__ == "__main__":

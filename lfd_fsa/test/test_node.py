@@ -134,3 +134,17 @@ def test_second_build_while_busy_is_refused(ros_context):
         node._busy.release()
     finally:
         node.destroy_node()
+
+
+def test_a_parameter_of_the_wrong_type_is_refused_with_exit_1():
+    """`-p alpha:=1` (an integer for a double) ends the node with one line and exit status 1, not a
+    traceback (as `ros2 run` / `ros2 launch` users type it)."""
+    import os
+    import subprocess
+
+    from lfd_executive.processes import find_executable
+
+    proc = subprocess.run([str(find_executable("lfd_fsa", "fsa_node")), "--ros-args", "-p", "alpha:=1"],
+                          capture_output=True, text=True, timeout=60, env=dict(os.environ))
+    assert proc.returncode == 1, (proc.returncode, proc.stderr[-2000:])
+    assert "expecting type 'DOUBLE'" in proc.stderr and "Traceback" not in proc.stderr + proc.stdout

@@ -25,6 +25,7 @@ that call it all declare ``<exec_depend>rclpy</exec_depend>``.
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
 import threading
 import traceback
@@ -37,6 +38,36 @@ R = TypeVar("R")
 #: What a node's constructor raises for bad parameters or unreadable scene/bag files: the
 #: ``startup_errors`` of the sim bridge and the recorder (message on stderr, exit code 1).
 PARAMETER_ERRORS: tuple[type[BaseException], ...] = (DataError, ValueError, RuntimeError, OSError)
+
+
+def _interrupt_once() -> None:
+    """SIGINT raises KeyboardInterrupt once; later ones are ignored while the node cleans up.
+
+    Ctrl-C in a terminal running ``ros2 launch`` delivers SIGINT twice (the terminal's, to the
+    whole process group, then launch's own): the second must not interrupt the clean-up. Also
+    installed when SIGINT was inherited as ignored (a background job of a script), so that
+    Ctrl-C / ``kill -INT`` stops every node alike. rclpy's handler, installed after, chains to it.
+    """
+    def on_sigint(signum, frame):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, on_sigint)
+
+
+def _flush(runner, times: int = 10, period: float = 0.05) -> None:
+    """Spin a little after the clean-up, while the context is still valid: what it finished
+    (an action goal's result, sent by an executor task) then reaches the client."""
+    import rclpy
+
+    for _ in range(times):
+        if not rclpy.ok():
+            return
+        try:
+            runner.spin_once(timeout_sec=period)
+        except Exception:  # the context went away meanwhile
+            return
 
 
 def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "multi", num_threads: int | None = None,
@@ -58,9 +89,11 @@ def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "m
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.exceptions import InvalidParameterTypeException
 
     if executor not in ("multi", "single"):
         raise ValueError(f"executor must be 'multi' or 'single', got {executor!r}")
+    _interrupt_once()
     if handle_signals:
         rclpy.init(args=args)
     else:
@@ -73,7 +106,7 @@ def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "m
     try:
         try:
             node = node_class()
-        except startup_errors as exc:  # bad parameters: say why, exit 1
+        except (*startup_errors, InvalidParameterTypeException) as exc:  # bad parameters (-p alpha:=1 for a double): say why, exit 1
             print(f"{program or getattr(node_class, '__name__', 'node')}: {exc}", file=sys.stderr)
             return 1
         runner = MultiThreadedExecutor(num_threads=num_threads) if executor == "multi" else SingleThreadedExecutor()
@@ -91,6 +124,8 @@ def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "m
         try:
             if node is not None and before_destroy is not None:
                 before_destroy(node)
+                if runner is not None and not handle_signals:
+                    _flush(runner)
         finally:
             if runner is not None:
                 runner.shutdown(timeout_sec=1.0)

@@ -185,11 +185,11 @@ class SegmentationNode(Node):
         self._job.wait_idle(timeout=3.0)
 
 
-def main(args=None) -> None:
+def main(args=None) -> int:
     # Ctrl-C arrives as KeyboardInterrupt while the context is still valid (no rclpy signal
     # handler), so a running segmentation is cancelled and its goal finished (canceled) before
     # the node goes away; the spin returns to Python every 0.2 s so that Ctrl-C is seen.
-    spin_node(SegmentationNode, args, executor="multi", num_threads=4, handle_signals=False, poll=0.2,
+    return spin_node(SegmentationNode, args, executor="multi", num_threads=4, handle_signals=False, poll=0.2,
               before_destroy=SegmentationNode.stop)
 
 
