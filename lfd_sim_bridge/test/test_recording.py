@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lfd_data import ARM_LEFT, ARM_RIGHT, DataError
-from lfd_data.geometry import quat_angle, quat_multiply
+from lfd_data.geometry import quat_angle
 from lfd_sim_bridge import recording as rec
 
 ARM_JOINTS = [[f"l_j{i}" for i in range(7)], [f"r_j{i}" for i in range(7)]]
