@@ -29,3 +29,16 @@ class NodeProcess(_NodeProcess):
                  env: dict | None = None) -> None:
         super().__init__(package, executable, *ros_args, parameters=parameters,
                          env=overlay_environment(ROOT, env or os.environ), cwd=str(ROOT))
+
+
+def spin_until(node, condition=None, timeout: float = 10.0, period: float = 0.05) -> bool:
+    """Spin ``node`` until ``condition()`` holds or ``timeout`` s have passed (with no condition:
+    for the whole ``timeout``); returns the condition's last value (True without one)."""
+    import time
+
+    import rclpy
+
+    deadline = time.monotonic() + timeout
+    while not (condition is not None and condition()) and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=period)
+    return condition() if condition is not None else True

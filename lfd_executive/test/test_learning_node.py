@@ -8,17 +8,10 @@ import time
 
 import pytest
 
+from harness import spin_until
+
 pytestmark = pytest.mark.integration
 BAGS = pathlib.Path(__file__).resolve().parents[2] / "bags" / "pick_and_place"
-
-
-def _spin_until(node, cond, timeout):
-    import rclpy
-
-    deadline = time.monotonic() + timeout
-    while not cond() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return cond()
 
 
 def test_learning_node_refusals_feedback_busy_and_cancel(ros_node, start_node, tmp_path):
@@ -55,8 +48,8 @@ def test_learning_node_refusals_feedback_busy_and_cancel(ros_node, start_node, t
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     handle = fut.result()
     assert handle.accepted
-    assert _spin_until(ros_node, lambda: any(f.iteration > 0 for f in feedback), 60), [f.message for f in feedback]
-    assert _spin_until(ros_node, lambda: any(p.task == "learn" and p.iteration > 0 for p in progress), 10)
+    assert spin_until(ros_node, lambda: any(f.iteration > 0 for f in feedback), 60), [f.message for f in feedback]
+    assert spin_until(ros_node, lambda: any(p.task == "learn" and p.iteration > 0 for p in progress), 10)
     busy = call_service(ros_node, client, LearnTask.Request(bag_paths=bags, model_dir=str(tmp_path / "other"), seed=-1), 10)
     assert not busy.success and busy.message == "busy: a learning job is running; try again when it is done"
     fut2 = ac.send_goal_async(goal)
@@ -84,7 +77,7 @@ def test_learning_node_refusals_feedback_busy_and_cancel(ros_node, start_node, t
     fut = ac.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback.progress))
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     assert fut.result().accepted
-    assert _spin_until(ros_node, lambda: any(f.iteration > 0 for f in feedback), 60)
+    assert spin_until(ros_node, lambda: any(f.iteration > 0 for f in feedback), 60)
     t0 = time.monotonic()
     code = node.stop()
     assert time.monotonic() - t0 < 5.0

@@ -5,17 +5,10 @@ import time
 import numpy as np
 import pytest
 
+from harness import spin_until
 from seg_helpers import pick_and_place_demos
 
 pytestmark = pytest.mark.integration
-
-
-def _spin_until(node, cond, timeout):
-    import rclpy
-    deadline = time.monotonic() + timeout
-    while not cond() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return cond()
 
 
 def test_service_action_progress_cancel_and_busy(ros_node, start_node, tmp_path):
@@ -45,7 +38,7 @@ def test_service_action_progress_cancel_and_busy(ros_node, start_node, tmp_path)
     seg.check_matches(demos)
     assert len(seg.chains) == 2 and seg.seed == 0 and seg.num_motion_categories >= 1
     assert all(len(d.segments) >= 1 for d in seg.demos)
-    assert _spin_until(ros_node, lambda: any(p.stage == "done" for p in progress), 5)
+    assert spin_until(ros_node, lambda: any(p.stage == "done" for p in progress), 5)
     assert any(p.stage == "sampling" and p.total_iterations == 40 for p in progress)
 
     # 2. bag paths (inline ones come first; the same data and seed give the same labels), a library saved on the way
@@ -80,7 +73,7 @@ def test_service_action_progress_cancel_and_busy(ros_node, start_node, tmp_path)
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     handle = fut.result()
     assert handle.accepted
-    assert _spin_until(ros_node, lambda: len(feedback) >= 2, 30)
+    assert spin_until(ros_node, lambda: len(feedback) >= 2, 30)
     assert feedback[-1].iteration > 0 and feedback[-1].num_motion_categories > 0 and feedback[-1].log_likelihood != 0
     busy = call_service(ros_node, client, SegmentDemonstrations.Request(demonstrations=[demonstration_to_msg(demos[0])],
                                                                           seed=-1), 10)
@@ -128,7 +121,7 @@ def test_ctrl_c_while_segmenting_stops_cleanly(ros_node, start_node):
                                           iterations=100000, seed=0), feedback_callback=feedback.append)
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     assert fut.result().accepted
-    assert _spin_until(ros_node, lambda: len(feedback) >= 2, 30)
+    assert spin_until(ros_node, lambda: len(feedback) >= 2, 30)
     t0 = time.monotonic()
     code = node.stop()
     assert time.monotonic() - t0 < 5.0

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from harness import call_service
+from harness import call_service, spin_until
 from lfd_data import bags
 
 pytestmark = pytest.mark.integration
@@ -89,7 +89,7 @@ def _ready(node, *clients):
     service appears can lose its reply (the server has not yet matched the client's reader)."""
     for c in clients:
         assert c.wait_for_service(timeout_sec=30), c.srv_name
-    _wait(node, 0.7)
+    spin_until(node, None, 0.7)
 
 
 def _start_when_seen(node, client, req, seconds=30.0):
@@ -113,15 +113,7 @@ def _start_when_seen(node, client, req, seconds=30.0):
         if time.monotonic() > end:
             assert r is not None, f"{client.srv_name} never answered"
             return r
-        _wait(node, 0.3)
-
-
-def _wait(node, seconds):
-    import rclpy
-
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        spin_until(node, None, 0.3)
 
 
 def test_recorder_services_refusals_and_bag_contents(ros_node, start_node, tmp_path):
@@ -144,9 +136,9 @@ def test_recorder_services_refusals_and_bag_contents(ros_node, start_node, tmp_p
 
     robot = FakeRobot(ros_node, objects=("red_block",))
     try:
-        _wait(ros_node, 0.5)
+        spin_until(ros_node, None, 0.5)
         robot.publish_fiducials = True
-        _wait(ros_node, 0.5)
+        spin_until(ros_node, None, 0.5)
         r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place"), 10)
         assert not r.success and "green_block" in r.message and "red_block" in r.message  # names missing and seen
         req = StartRecording.Request(task_name="pick_and_place", demo_id="pp_test_01", required_objects=["red_block"],
@@ -155,21 +147,21 @@ def test_recorder_services_refusals_and_bag_contents(ros_node, start_node, tmp_p
         assert r.success, r.message
         assert r.bag_path == str(tmp_path / "pp_test_01")
         assert call_service(ros_node, start, req, 10).message.startswith("already recording")
-        _wait(ros_node, 1.0)
+        spin_until(ros_node, None, 1.0)
         robot.switch_arm(0)
-        _wait(ros_node, 1.5)
+        spin_until(ros_node, None, 1.5)
         # mid-recording the bag is already readable
         assert any(t == "/joint_states" for t, _, _ in bags.iter_messages(r.bag_path))
         s = call_service(ros_node, stop, StopRecording.Request(), 30)
         # a recording without robot data is refused, naming it; what it has is kept
         short = StartRecording.Request(task_name="pick_and_place", demo_id="pp_short", required_objects=["red_block"])
         robot.paused = True   # no robot time passes between start and stop
-        _wait(ros_node, 0.2)
+        spin_until(ros_node, None, 0.2)
         assert call_service(ros_node, start, short, 10).success
         import rclpy
 
         fut = stop.call_async(StopRecording.Request())
-        _wait(ros_node, 0.3)
+        spin_until(ros_node, None, 0.3)
         robot.paused = False   # the next joint state, sent after the stop, ends the drain
         rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=30)
         bad = fut.result()
@@ -235,14 +227,14 @@ def test_a_lagging_recorder_records_from_the_start_call_to_the_stop_call(ros_nod
 
     try:
         robot.publish_fiducials = True
-        _wait(ros_node, 1.0)
+        spin_until(ros_node, None, 1.0)
         req = StartRecording.Request(task_name="pick_and_place", demo_id="lagging", required_objects=["red_block"],
                                      active_arm=1)
         r, ks0, ks1 = lagging(lambda: start.call_async(req))
         assert r.success, r.message
-        _wait(ros_node, 1.0)
+        spin_until(ros_node, None, 1.0)
         _, ka0, ka1 = lagging(lambda: robot.switch_arm(0))
-        _wait(ros_node, 1.0)
+        spin_until(ros_node, None, 1.0)
         s, ke0, ke1 = lagging(lambda: stop.call_async(StopRecording.Request()))
     finally:
         robot.stop()
@@ -279,14 +271,14 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(ros_node, start_node, tmp
     robot = FakeRobot(ros_node, objects=("red_block", "green_block"))
     try:
         robot.publish_fiducials = True
-        _wait(ros_node, 0.6)
+        spin_until(ros_node, None, 0.6)
         r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place", demo_id="killed",
                                                                  required_objects=["red_block", "green_block"]), 10)
         assert r.success, r.message
-        _wait(ros_node, 2.0)
+        spin_until(ros_node, None, 2.0)
         os.killpg(rec.proc.pid, signal.SIGKILL)
         rec.proc.wait(5)
-        _wait(ros_node, 0.3)
+        spin_until(ros_node, None, 0.3)
     finally:
         robot.stop()
     msgs = list(bags.iter_messages(r.bag_path))
@@ -328,7 +320,7 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     assert call_service(ros_node, reset, ResetScene.Request(), 20).success
     deadline = time.monotonic() + 10
     while not truth and time.monotonic() < deadline:   # this subscription is matched before the start
-        _wait(ros_node, 0.1)
+        spin_until(ros_node, None, 0.1)
     req = StartRecording.Request(task_name="pick_and_place", demo_id="sim_demo_01",
                                  required_objects=["red_block", "green_block"], active_arm=0)
     r = _start_when_seen(ros_node, start, req)
@@ -336,7 +328,7 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     import rclpy
 
     fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", variant="fast", seed=5))
-    _wait(ros_node, 0.5)
+    spin_until(ros_node, None, 0.5)
     busy = call_service(ros_node, teach, RunTeacher.Request(task_name="pick_and_place"), 20)
     assert not busy.success and "busy with teacher" in busy.message              # one teacher at a time
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=120)
@@ -344,7 +336,7 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     assert t is not None and t.success, t and t.message
     s = call_service(ros_node, stop, StopRecording.Request(), 60)
     assert s.success, s.message
-    _wait(ros_node, 0.5)   # the ground truth sent before the stop, still queued here
+    spin_until(ros_node, None, 0.5)   # the ground truth sent before the stop, still queued here
     bad = call_service(ros_node, teach, RunTeacher.Request(task_name="unknown_task"), 20)
     assert not bad.success and "unknown task" in bad.message
 
@@ -435,7 +427,7 @@ def test_lfd_record_correction_continues_the_task_from_the_current_state(ros_nod
     halt = ros_node.create_client(Trigger, "/lfd/stop")
     _ready(ros_node, teach, halt)
     fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", variant="fast", seed=1))
-    _wait(ros_node, 1.5)   # <= 4.5 s of the ~9 s demonstration: before the place (grasped or not yet)
+    spin_until(ros_node, None, 1.5)   # <= 4.5 s of the ~9 s demonstration: before the place (grasped or not yet)
     call_service(ros_node, halt, Trigger.Request(), 10)
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=20)
     assert not fut.result().success
