@@ -16,7 +16,7 @@ from launch_ros.parameter_descriptions import ParameterValue
 def generate_launch_description():
     args = {
         "scene": "pick_and_place", "physics_hz": "240.0", "joint_state_hz": "50.0", "fiducial_hz": "5.0",
-        "gui": "false", "seed": "0", "real_time_factor": "1.0", "fiducial_noise": "true",
+        "ground_truth_hz": "0.0", "gui": "false", "seed": "0", "real_time_factor": "1.0", "fiducial_noise": "true",
         "bag_dir": "recordings", "rate_hz": "10.0", "smoothing": "savgol", "raw_joint_state_hz": "0.0",
     }
     c = {k: LaunchConfiguration(k) for k in args}
@@ -28,6 +28,7 @@ def generate_launch_description():
                  "physics_hz": ParameterValue(c["physics_hz"], value_type=float),
                  "joint_state_hz": ParameterValue(c["joint_state_hz"], value_type=float),
                  "fiducial_hz": ParameterValue(c["fiducial_hz"], value_type=float),
+                 "ground_truth_hz": ParameterValue(c["ground_truth_hz"], value_type=float),   # 0: fiducial_hz
                  "gui": ParameterValue(c["gui"], value_type=bool),
                  "seed": ParameterValue(c["seed"], value_type=int),
                  "real_time_factor": ParameterValue(c["real_time_factor"], value_type=float),
