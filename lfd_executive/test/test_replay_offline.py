@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import pytest
 
+from sim_helpers import sim_world
+
 from lfd_data import DataError
 
 STEP_LABELS = {"reach_red": 0, "grasp_lift": 1, "return_home_1": 2, "place": 3, "return_home_2": 2}
@@ -29,14 +31,7 @@ NOVEL = [
 
 @pytest.fixture(scope="module")
 def world():
-    from lfd_sim_bridge.kinematics import Pr2Kinematics
-    from lfd_sim_bridge.scene import load_scene
-    from lfd_sim_bridge.sim import Pr2Sim
-
-    scene = load_scene("pick_and_place")
-    sim = Pr2Sim(scene)
-    yield scene, sim, Pr2Kinematics()
-    sim.close()
+    yield from sim_world("pick_and_place")
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sim_helpers import sim_world
+
 from lfd_data import DemoLabels, Segmentation, segments_from_labels
 from lfd_data.geometry import pose_compose
 
@@ -160,14 +162,7 @@ TRACE_EVERY = 24   # physics steps (240 Hz) between recorded poses: 10 Hz, as lf
 
 @pytest.fixture(scope="module")
 def world():
-    from lfd_sim_bridge.kinematics import Pr2Kinematics
-    from lfd_sim_bridge.scene import load_scene
-    from lfd_sim_bridge.sim import Pr2Sim
-
-    scene = load_scene("whiteboard")
-    sim = Pr2Sim(scene)
-    yield scene, sim, Pr2Kinematics()
-    sim.close()
+    yield from sim_world("whiteboard")
 
 
 def _seen_objects_only(demo):
