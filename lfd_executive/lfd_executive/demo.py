@@ -35,7 +35,8 @@ import numpy as np
 
 from lfd_data import DataError
 
-from lfd_executive.learn_cli import parse_settings
+from lfd_segmentation.config import parse_settings
+
 from lfd_executive.replay import METHODS
 
 ROOT = pathlib.Path(os.environ.get("LFD_ROOT") or pathlib.Path(__file__).resolve().parents[2])
@@ -43,7 +44,7 @@ DATA = pathlib.Path(__file__).resolve().parent / "data"
 TASKS = {
     "pick_and_place": {"bags": "bags/pick_and_place", "scene": "pick_and_place", "configurations": DATA / "pick_and_place_novel.yaml"},
     # ground_truth_hz 10 (default: the fiducial rate, 5 Hz): the trials are judged on /fiducials/ground_truth,
-    # and at 5 Hz a pen stroke of the X (about 0.5 s on the board) has only 2-3 samples; 10 Hz gives 4-6.
+    # and a pen stroke of the X (about 1 s on the board) then has about 10 samples instead of 5.
     # The fiducials the robot sees (ArUco detection on rendered images) stay at their 5 Hz.
     # segmentation: the MNIW prior adjusted for these simulated demonstrations (thesis Ch. 4.5: "in the
     # simulated experiments, we adjust the matrix-normal inverse-Wishart prior on the dynamic
