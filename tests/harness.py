@@ -42,3 +42,29 @@ def spin_until(node, condition=None, timeout: float = 10.0, period: float = 0.05
     while not (condition is not None and condition()) and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=period)
     return condition() if condition is not None else True
+
+
+def send_goal(node, action_client, goal, timeout: float = 10.0, **kwargs):
+    """Send an action goal and spin until the server answers; returns the goal handle (``.accepted``
+    says whether it was taken) or None if no answer came within ``timeout`` s."""
+    import rclpy
+
+    fut = action_client.send_goal_async(goal, **kwargs)
+    rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
+    return fut.result() if fut.done() else None
+
+
+def cancel_and_wait(node, handle, timeout: float):
+    """Cancel an accepted goal and spin until its result arrives. Returns (the result, or None if
+    none came within ``timeout`` s; seconds from the cancel request to the result)."""
+    import time
+
+    import rclpy
+
+    t0 = time.monotonic()
+    cancel = handle.cancel_goal_async()
+    result = handle.get_result_async()
+    rclpy.spin_until_future_complete(node, result, timeout_sec=timeout)
+    elapsed = time.monotonic() - t0
+    rclpy.spin_until_future_complete(node, cancel, timeout_sec=5)
+    return (result.result() if result.done() else None), elapsed

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from harness import spin_until
+from harness import cancel_and_wait, send_goal, spin_until
 
 pytestmark = pytest.mark.integration
 BAGS = pathlib.Path(__file__).resolve().parents[2] / "bags" / "pick_and_place"
@@ -52,20 +52,14 @@ def test_learning_node_refusals_feedback_busy_and_cancel(ros_node, start_node, t
     assert spin_until(ros_node, lambda: any(p.task == "learn" and p.iteration > 0 for p in progress), 10)
     busy = call_service(ros_node, client, LearnTask.Request(bag_paths=bags, model_dir=str(tmp_path / "other"), seed=-1), 10)
     assert not busy.success and busy.message == "busy: a learning job is running; try again when it is done"
-    fut2 = ac.send_goal_async(goal)
-    rclpy.spin_until_future_complete(ros_node, fut2, timeout_sec=10)
-    assert not fut2.result().accepted
+    assert not send_goal(ros_node, ac, goal).accepted
 
     # 3. cancel: the goal ends canceled within about a second, no model written
-    t0 = time.monotonic()
-    cfut = handle.cancel_goal_async()
-    rfut = handle.get_result_async()
-    rclpy.spin_until_future_complete(ros_node, rfut, timeout_sec=15)
-    assert rfut.done(), "no result after the cancel"
-    assert time.monotonic() - t0 < 3.0
-    assert rfut.result().status == GoalStatus.STATUS_CANCELED
-    assert not rfut.result().result.success and "cancel" in rfut.result().result.message
-    rclpy.spin_until_future_complete(ros_node, cfut, timeout_sec=5)
+    result, seconds = cancel_and_wait(ros_node, handle, 15)
+    assert result is not None, "no result after the cancel"
+    assert seconds < 3.0
+    assert result.status == GoalStatus.STATUS_CANCELED
+    assert not result.result.success and "cancel" in result.result.message
     assert not (tmp_path / "model" / "model.json").exists()
 
     # 4. free again after the cancel: the next request is not refused as busy

@@ -12,7 +12,6 @@ import pytest
 
 from sim_helpers import sim_world
 
-from lfd_data import DemoLabels, Segmentation, segments_from_labels
 from lfd_data.geometry import pose_compose
 
 from lfd_executive.offline import SimRobot
@@ -178,31 +177,24 @@ def _seen_objects_only(demo):
 
 @pytest.fixture(scope="module")
 def demonstrations(world):
-    """The teacher's demonstrations in the shipped configurations, with its step labels."""
+    """The teacher's demonstrations in the shipped configurations, with its steps."""
     from lfd_executive.offline import teacher_demonstration
 
     scene, sim, kin = world
-    demos, labels = [], []
+    demos, steps = [], []
     for i, (config, variant) in enumerate(DEMO_CONFIGS):
         sim.reset(scene.with_object_poses(config))
-        demo, steps = teacher_demonstration(sim, "whiteboard", f"wb_{i + 1:02d}", seed=i, variant=variant, kinematics=kin)
-        demo = _seen_objects_only(demo)
-        lab = np.full(demo.num_steps, -1)
-        for name, t0, t1 in steps:
-            lab[(demo.times >= t0 - 1e-9) & (demo.times <= t1 + 1e-9)] = STEP_LABELS[name]
-        for t in range(demo.num_steps):  # steps between two teacher steps take the previous label
-            lab[t] = lab[t] if lab[t] >= 0 else lab[t - 1] if t else 0
-        demos.append(demo)
-        labels.append(lab)
-    return demos, labels
+        demo, demo_steps = teacher_demonstration(sim, "whiteboard", f"wb_{i + 1:02d}", seed=i, variant=variant, kinematics=kin)
+        demos.append(_seen_objects_only(demo))
+        steps.append(demo_steps)
+    return demos, steps
 
 
-def _model(demos, labels):
+def _model(demos, steps):
     from lfd_executive.learning import model_from_segmentation
+    from lfd_executive.offline import teacher_segmentation
 
-    seg = Segmentation([DemoLabels(d.demo_id, 0, lab, segments_from_labels(lab, d.demo_id, 0)) for d, lab in zip(demos, labels)],
-                       len(set(np.concatenate(labels).tolist())), 0.0, 0)
-    return model_from_segmentation(demos, seg, task_name="whiteboard")
+    return model_from_segmentation(demos, teacher_segmentation(demos, steps, STEP_LABELS), task_name="whiteboard")
 
 
 @pytest.fixture(scope="module")
@@ -216,8 +208,8 @@ def survey_model(demonstrations):
     """The three survey demonstrations only: with the over-head lift, which starts in the same
     configuration as wb_01, the node after the grasp has two successors (draw / lift over the head)
     that no observation of the world tells apart, so its transition classifier guesses."""
-    demos, labels = demonstrations
-    return _model(demos[:3], labels[:3])
+    demos, steps = demonstrations
+    return _model(demos[:3], steps[:3])
 
 
 def test_reach_and_draw_share_a_category_and_are_split_by_frame(model):

@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from harness import spin_until
+from harness import cancel_and_wait, send_goal, spin_until
 from seg_helpers import pick_and_place_demos
 
 pytestmark = pytest.mark.integration
@@ -78,17 +78,11 @@ def test_service_action_progress_cancel_and_busy(ros_node, start_node, tmp_path)
     busy = call_service(ros_node, client, SegmentDemonstrations.Request(demonstrations=[demonstration_to_msg(demos[0])],
                                                                           seed=-1), 10)
     assert not busy.success and "busy" in busy.message
-    fut2 = ac.send_goal_async(goal)
-    rclpy.spin_until_future_complete(ros_node, fut2, timeout_sec=10)
-    assert not fut2.result().accepted
-    t0 = time.monotonic()
-    cfut = handle.cancel_goal_async()
-    rfut = handle.get_result_async()
-    rclpy.spin_until_future_complete(ros_node, rfut, timeout_sec=10)
-    assert time.monotonic() - t0 < 1.5
-    assert rfut.result().status == GoalStatus.STATUS_CANCELED
-    assert not rfut.result().result.success and "cancel" in rfut.result().result.message
-    rclpy.spin_until_future_complete(ros_node, cfut, timeout_sec=5)
+    assert not send_goal(ros_node, ac, goal).accepted
+    result, seconds = cancel_and_wait(ros_node, handle, 10)
+    assert result is not None and seconds < 1.5
+    assert result.status == GoalStatus.STATUS_CANCELED
+    assert not result.result.success and "cancel" in result.result.message
 
     # 5. after the cancel the node serves again, as an action too
     goal = Segment.Goal(demonstrations=[demonstration_to_msg(d) for d in demos], chains=1, iterations=30, seed=0)
