@@ -108,10 +108,9 @@ def config_from_parameters(values: dict, **fields) -> SegmentationConfig:
     line or typed from ROS parameters; unknown names are an error), plus explicit ``fields``."""
     from lfd_data import DataError
 
-    types = {f.name: f.type for f in dataclasses.fields(SegmentationConfig)}
     kw = {}
     for name, value in values.items():
-        if name not in types or name not in MODEL_PARAMETERS:
+        if name not in MODEL_PARAMETERS:
             raise DataError(f"unknown segmentation setting {name!r} (known: {', '.join(MODEL_PARAMETERS)})")
         default = getattr(SegmentationConfig, name)
         try:
