@@ -10,7 +10,8 @@ Symbols. We use the thesis' / Fox et al. (AOAS 2014) symbols:
 
 Gamma hyperpriors are shape/rate. Defaults follow the settings Niekum used with the toolbox
 (github:HongminWu/BP-AR-HMM ``utilities/test_Scott_Niekum.m``): VAR(1), MNIW prior with M = 0,
-K = I, nu = d + 2, S0 = 2.0 * diag(cov(first differences)) of the preprocessed data (the
+K = I, nu = d + 2, S0 = (nu - d - 1) * meanSigma with meanSigma = 2.0 * diag(cov(first differences)) of the
+preprocessed data (``getModel.m``: ``nu_delta = (nu - d - 1) * meanSigma``; the
 comments there suggest a scale between 0.75 and 5.0 when the segmentation is poor, nu = d + 6
 when it over-segments), two initial blocks per sequence, 10 chains; the kept chain is the one
 with the largest marginal log likelihood at its last sweep.
@@ -32,7 +33,8 @@ class SegmentationConfig:
     ar_order: int = 1                # r of the VAR(r) emissions (thesis: 1)
     affine: bool = False             # add a constant term to each VAR mode (not in the thesis' setting)
     nu_offset: float = 2.0           # nu = d + nu_offset (toolbox: 2; 6 when over-segmenting)
-    sigma_scale: float = 2.0         # S0 = sigma_scale * diag(cov(diff)) (toolbox: 2.0; try 0.75-5.0)
+    sigma_scale: float = 2.0         # prior mean of Sigma_k = sigma_scale * diag(cov(diff)) (toolbox: 2.0; try 0.75-5.0);
+                                     # the IW scale is S0 = (nu - d - 1) times that (toolbox getModel.m)
     k_precision: float = 1.0         # K = k_precision * I, the column precision of the matrix-normal prior on A
     prior_mean: str = "zero"         # M: "zero" (toolbox) or "identity" (A centred on a random walk y_t = y_{t-1})
     # hyperparameter initial values (prior means) and Gamma(shape, rate) hyperpriors
@@ -51,7 +53,6 @@ class SegmentationConfig:
                                      # Off by default: measured, its step-wise sequential-allocation proposals
                                      # were never accepted on our test data (see the README) and cost 3-5x a sweep
     split_merge_every: int = 1       # one split-merge proposal every this many sweeps
-    split_merge_stick: float = 0.9   # sequential allocation: weight of keeping the predecessor's side
     # -- preprocessing (thesis Ch. 4.4.2 / toolbox) -------------------------------------------
     smoothing_radius: int = 0        # moving-average radius; 0 = none (our recorder already smooths at 10 Hz;
                                      # the toolbox smooths raw joint logs with radius 10)

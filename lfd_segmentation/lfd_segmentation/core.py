@@ -26,7 +26,7 @@ from lfd_data.geometry import quat_make_continuous
 from lfd_segmentation.config import SegmentationConfig
 from lfd_segmentation.preprocess import (Preprocessing, check_sequences, design, fit_preprocessing, labels_for_chunks,
                                          smooth)
-from lfd_segmentation.sampler import ChainResult, FrozenModes, SegmentationCancelled, run_chain
+from lfd_segmentation.sampler import ChainResult, FrozenModes, SegmentationCancelled, make_prior, run_chain
 
 MODEL_FORMAT = "lfd.bp_ar_hmm"
 MODEL_VERSION = 1
@@ -279,6 +279,16 @@ def _raw_parameters(A: np.ndarray, Sigma: np.ndarray, pp: Preprocessing, r: int,
     return {"A_raw": [B.tolist() for B in blocks], "b_raw": b.tolist(), "Sigma_raw": (np.diag(s) @ Sigma @ np.diag(s)).tolist()}
 
 
+def _prior_record(problem: Problem) -> dict:
+    """The MNIW prior the chains actually used (as built by :func:`sampler.make_prior`)."""
+    cfg = problem.config
+    m = problem.d * cfg.ar_order + int(cfg.affine)
+    p = make_prior(problem.d, m, cfg, problem.S0_diag)
+    return {"M": "identity" if cfg.prior_mean == "identity" else "zeros", "K": f"{cfg.k_precision} * I",
+            "nu": float(p.nu), "S0_diag": np.diag(p.S0).tolist(),
+            "mean_Sigma_diag": (cfg.sigma_scale * problem.S0_diag).tolist()}
+
+
 def finish(problem: Problem, results: list[ChainResult], next_label: int) -> tuple[FitResult, int]:
     """Keep the best chain, relabel its modes (library modes keep their ids, new ones get
     ``next_label, next_label + 1, ...`` in order of first appearance). Returns the result and the
@@ -326,8 +336,7 @@ def finish(problem: Problem, results: list[ChainResult], next_label: int) -> tup
         "dimension": problem.d, "ar_order": cfg.ar_order, "affine": cfg.affine,
         "modelled_dimensions": [int(i) for i in np.flatnonzero(problem.preprocessing.keep)],
         "preprocessing": {**problem.preprocessing.to_dict(), "smoothing_radius": cfg.smoothing_radius},
-        "prior": {"M": "zeros", "K": f"{cfg.k_precision} * I", "nu": problem.d + cfg.nu_offset,
-                  "S0_diag": (cfg.sigma_scale * problem.S0_diag).tolist()},
+        "prior": _prior_record(problem),
         "hyperparameters": br.hyper,
         "best_chain": best, "chain_seed": br.seed, "chain_seeds": [r.seed for r in results],
         "acceptance": br.accept,

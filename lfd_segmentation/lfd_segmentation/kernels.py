@@ -495,9 +495,10 @@ def sequential_allocation(Zxy, steps, prev, fixed, u, labels, M, K, nu, S0, logd
     ``steps`` are global step indices (the two anchors first, their labels ``fixed``), ``prev[i]``
     the position in ``steps`` of step i's predecessor in its chunk (-1 if it is not in the set).
     Each step goes to a or b with probability proportional to its collapsed predictive likelihood
-    times ``stick`` (or ``1 - stick``) for agreeing (disagreeing) with its predecessor. With
-    ``propose`` the labels are drawn (uniforms ``u``) into ``labels``; otherwise the given
-    ``labels`` are scored. Returns (log q, log ML_a, log ML_b)."""
+    ``p(y_t | x_t, steps already in the group) = ML(group + t) / ML(group)`` (the group marginals
+    are updated after every assignment) times ``stick`` (or ``1 - stick``) for agreeing
+    (disagreeing) with its predecessor. With ``propose`` the labels are drawn (uniforms ``u``)
+    into ``labels``; otherwise the given ``labels`` are scored. Returns (log q, log ML_a, log ML_b)."""
     q = Zxy.shape[1]
     Sa = np.zeros((q, q))
     Sb = np.zeros((q, q))
@@ -507,6 +508,8 @@ def sequential_allocation(Zxy, steps, prev, fixed, u, labels, M, K, nu, S0, logd
     mlb = mla
     logq = 0.0
     n = steps.shape[0]
+    new_a = mla
+    new_b = mlb
     for i in range(n):
         z = Zxy[steps[i]]
         if i < 2:
@@ -549,14 +552,17 @@ def sequential_allocation(Zxy, steps, prev, fixed, u, labels, M, K, nu, S0, logd
                 for c in range(q):
                     Sa[r, c] += z[r] * z[c]
             na += 1
+            if not ignore_likelihood:
+                mla = new_a if i >= 2 else mniw_log_marginal(Sa, float(na), M, K, nu, S0, logdet_K, logdet_S0,
+                                                              lmg_nu)
         else:
             for r in range(q):
                 for c in range(q):
                     Sb[r, c] += z[r] * z[c]
             nb_ += 1
-    if not ignore_likelihood:
-        mla = mniw_log_marginal(Sa, float(na), M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
-        mlb = mniw_log_marginal(Sb, float(nb_), M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
+            if not ignore_likelihood:
+                mlb = new_b if i >= 2 else mniw_log_marginal(Sb, float(nb_), M, K, nu, S0, logdet_K, logdet_S0,
+                                                              lmg_nu)
     return logq, mla, mlb
 
 

@@ -69,16 +69,20 @@ class ChainResult:
     accept: dict = field(default_factory=dict)
 
 
-def make_prior(d: int, m: int, config: SegmentationConfig) -> mniw.MniwPrior:
-    """Toolbox defaults on preprocessed data: M = 0, K = k I, nu = d + 2, S0 = 2.0 * diag(cov(diff)).
+def make_prior(d: int, m: int, config: SegmentationConfig, S0_diag: np.ndarray | None = None) -> mniw.MniwPrior:
+    """Toolbox defaults on preprocessed data: M = 0, K = k I, nu = d + 2 and the inverse-Wishart scale
+    ``S0 = (nu - d - 1) * meanSigma`` with ``meanSigma = sigma_scale * diag(cov(diff))`` (``getModel.m``:
+    ``nu_delta = (nu - d - 1) * meanSigma``), so the prior mean of every Sigma_k is meanSigma whatever nu.
 
     After preprocessing every dimension's first differences have unit variance (or less, for
-    dimensions scaled by the floor), so ``diag(cov(diff))`` is computed by the caller.
+    dimensions scaled by the floor), so ``diag(cov(diff))`` (``S0_diag``) is computed by the caller.
     """
     M = np.zeros((d, m))
     if config.prior_mean == "identity":
         M[:, :d] = np.eye(d)
-    return mniw.MniwPrior(M=M, K=config.k_precision * np.eye(m), nu=d + config.nu_offset, S0=np.eye(d))
+    nu = d + config.nu_offset
+    mean_sigma = config.sigma_scale * (np.ones(d) if S0_diag is None else np.asarray(S0_diag, float))
+    return mniw.MniwPrior(M=M, K=config.k_precision * np.eye(m), nu=nu, S0=np.diag((nu - d - 1.0) * mean_sigma))
 
 
 class Chain:
@@ -92,9 +96,7 @@ class Chain:
         self.d = d
         self.q = seqs[0].Zxy.shape[1]
         self.m = self.q - d
-        self.prior = make_prior(d, self.m, config)
-        S0d = np.ones(d) if S0_diag is None else np.asarray(S0_diag, float)
-        self.prior.S0 = np.diag(config.sigma_scale * S0d)
+        self.prior = make_prior(d, self.m, config, S0_diag)
         self.Zxy = np.ascontiguousarray(np.vstack([s.Zxy for s in seqs]))
         self.off = np.concatenate([[0], np.cumsum([s.length for s in seqs])]).astype(np.int64)
         self._c0 = -0.5 * d * math.log(2.0 * math.pi)
@@ -264,6 +266,14 @@ class Chain:
         kernels.mniw_sample_one(Mn, Sxx, nu, Sn, chi2, zB, zA, A, Sig)
         return A, Sig
 
+    def _birth_log_q(self, A, Sig, post):
+        """(log q, log p0) of a unique feature's parameters under the data-driven birth proposal: an
+        equal mixture of a prior draw and a draw from the MNIW posterior of a random window (Hughes
+        et al. 2012, Sec. 4), scored as the mixture so a prior-like feature can still die."""
+        log_p0 = kernels.mniw_log_density_one(A, Sig, *self._prior_params())
+        log_w = kernels.mniw_log_density_one(A, Sig, *post)
+        return float(np.logaddexp(log_p0, log_w) + math.log(0.5)), float(log_p0)
+
     def _sample_features(self, ignore_likelihood: bool = False) -> None:
         cfg = self.cfg
         for i in self.rng.permutation(self.N):
@@ -298,9 +308,8 @@ class Chain:
                 view = self._view(i)
                 if cfg.data_driven_birth:
                     post = self._window_posterior(i)
-                    A, Sig = self._draw_mniw(*post)
-                    log_q = kernels.mniw_log_density_one(A, Sig, *post)
-                    log_p0 = kernels.mniw_log_density_one(A, Sig, *self._prior_params())
+                    A, Sig = self._draw_mniw(*(post if self.rng.random() < 0.5 else self._prior_params()))
+                    log_q, log_p0 = self._birth_log_q(A, Sig, post)
                 else:
                     A, Sig = self._draw_mniw(*self._prior_params())
                     log_q = log_p0 = 0.0
@@ -326,9 +335,7 @@ class Chain:
                 if self.F[i].sum() == 0:
                     new = -np.inf
                 if cfg.data_driven_birth:
-                    post = self._window_posterior(i)
-                    log_q = kernels.mniw_log_density_one(self.A[k], self.Sigma[k], *post)
-                    log_p0 = kernels.mniw_log_density_one(self.A[k], self.Sigma[k], *self._prior_params())
+                    log_q, log_p0 = self._birth_log_q(self.A[k], self.Sigma[k], self._window_posterior(i))
                 else:
                     log_q = log_p0 = 0.0
                 p_birth_rev = 1.0 if n - 1 == 0 else 0.5
@@ -354,6 +361,13 @@ class Chain:
                 starts[self.off[i] + s.starts] = True
             self._is_start = starts
         return self._smc
+
+    def _sm_stick(self) -> float:
+        """Sequential allocation's weight of keeping the predecessor's side: the self-transition
+        probability of a two-feature sticky HMM at the prior mean of eta, (gamma + kappa) /
+        (2 gamma + kappa) (Hughes et al. 2012 build the proposal's transitions from eta's prior mean;
+        ``getAllEta_PriorMean`` in their BPHMM code)."""
+        return (self.gamma + self.kappa) / (2.0 * self.gamma + self.kappa)
 
     def _ibp_term(self, m: int) -> float:
         N = self.n_objects
@@ -411,7 +425,7 @@ class Chain:
             labels = np.empty(n, np.int64)
             u = self.rng.random(n)
             logq, mla, mlb = kernels.sequential_allocation(self.Zxy, steps, prev, fixed, u, labels, M, K, nu, S0, ldK,
-                                                           ldS0, lmg, cfg.split_merge_stick, True, ignore_likelihood)
+                                                           ldS0, lmg, self._sm_stick(), True, ignore_likelihood)
             b = self._free_slot()
             a = k1
             new_z = [z.copy() for z in self.z]
@@ -456,7 +470,7 @@ class Chain:
             a, b = k1, k2
             labels = np.where(zall[steps] == a, 0, 1).astype(np.int64)
             logq, mla, mlb = kernels.sequential_allocation(self.Zxy, steps, prev, fixed, np.zeros(n), labels, M, K, nu,
-                                                           S0, ldK, ldS0, lmg, cfg.split_merge_stick, False,
+                                                           S0, ldK, ldS0, lmg, self._sm_stick(), False,
                                                            ignore_likelihood)
             users = np.flatnonzero(self.F[:, a] | self.F[:, b])
             for i in users:
