@@ -76,6 +76,16 @@ def info(path: pathlib.Path) -> int:
         print(f"demonstration {d.demo_id!r}: task {d.task_name!r}, {d.num_steps} steps at {d.rate_hz:g} Hz "
               f"({d.duration:.1f} s), objects {d.object_ids}, arm switches {switches}"
               f"{', correction' if d.is_correction else ''}")
+    from lfd_data.phases import load_phases
+
+    try:
+        ph = load_phases(path)
+    except DataError as exc:
+        print(f"teacher phases: unreadable ({exc})")
+        return 0
+    if ph is not None:   # the scripted teacher's steps, for scoring only (lfd_data.phases)
+        print(f"teacher phases ({('left', 'right')[ph.arm]} arm, seed {ph.teacher_seed}): "
+              + ", ".join(f"{n} {a:.1f}-{b:.1f} s" for n, a, b in ph.phases))
     return 0
 
 

@@ -20,7 +20,12 @@ Publishes
   ``/lfd/execution_status`` (lfd_msgs/ExecutionStatus) when a trajectory starts and ends;
   ``/lfd/active_arm`` (std_msgs/UInt8) while the scripted teacher moves an arm: when each of
   its motions starts and with every fiducial frame after that (the real PR2's teacher presses a
-  joystick button).
+  joystick button);
+  ``/lfd/teacher_phases`` (std_msgs/String, reliable, transient local) when the scripted teacher
+  starts: JSON ``{"task_name", "variant", "seed", "speed", "motions": [{"arm", "start_ns", "steps":
+  [[name, t_start, t_end], ...]}]}`` (``start_ns``: sim time the motion was handed to the simulator;
+  step times in seconds from then). Ground truth of the simulated teacher for scoring a
+  segmentation (``lfd record`` keeps it beside the bag, :mod:`lfd_data.phases`); a real robot has none.
 Subscribes
   ``/left_arm/command``, ``/right_arm/command`` (trajectory_msgs/JointTrajectory: the arm's 7
   joints by name, any order; followed with joint position control along the timed points);
@@ -41,6 +46,7 @@ detections had 0.16-1.8 px while every good one had <= 0.17 px at the scenes' 64
 """
 from __future__ import annotations
 
+import json
 import sys
 import threading
 import time
@@ -50,10 +56,10 @@ from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt8
+from std_msgs.msg import String, UInt8
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -139,6 +145,8 @@ class SimBridgeNode(Node):
         self.gt_pub = self.create_publisher(ObjectPoseArray, "/fiducials/ground_truth", qos)
         self.status_pub = self.create_publisher(ExecutionStatus, "/lfd/execution_status", 10)
         self.arm_pub = self.create_publisher(UInt8, "/lfd/active_arm", 10)
+        self.phases_pub = self.create_publisher(
+            String, "/lfd/teacher_phases", QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
 
         commands = MutuallyExclusiveCallbackGroup()
         control = MutuallyExclusiveCallbackGroup()     # stop: always answered at once
@@ -366,6 +374,7 @@ class SimBridgeNode(Node):
             # Motion times are from the start of the demonstration: each starts on schedule (and
             # once its arm finished the previous motion), relative times handed to the sim.
             demo_t0 = t0 - (float(motions[0].times[0]) if motions else 0.0)
+            phases = {"task_name": request.task_name, "variant": request.variant, "seed": seed, "speed": speed, "motions": []}
             for k, m in enumerate(motions):
                 arm = int(m.arm)
                 ready = lambda a=arm, ts=demo_t0 + float(m.times[0]): (  # noqa: E731
@@ -376,6 +385,9 @@ class SimBridgeNode(Node):
                     self._teacher_arm = arm
                     self.arm_pub.publish(UInt8(data=arm))
                     self.sim.set_trajectory(arm, m.times - m.times[0], m.q, m.gripper)
+                    phases["motions"].append({"arm": arm, "start_ns": int(round(self.sim.time * 1e9)),
+                                              "steps": [[n, a - float(m.times[0]), b - float(m.times[0])] for n, a, b in m.steps]})
+                    self.phases_pub.publish(String(data=json.dumps(phases)))
                 self._sequence += 1
                 self._status(arm, ExecutionStatus.EXECUTING, f"teacher motion {k + 1}/{len(motions)}")
             done = self._sim_time_wait(lambda: not any(self.sim.trajectory_active(a) for a in (0, 1)), stop)

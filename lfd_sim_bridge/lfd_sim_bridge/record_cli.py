@@ -8,7 +8,9 @@ over DDS, for each configuration (and ``--repeat`` times):
     /lfd/reset_scene (the configuration's object poses) -> wait until every task object is seen
     -> /lfd/start_recording -> /lfd/run_teacher (task, variant, speed, seed) -> /lfd/stop_recording
 
-One bag per demonstration, ``<out>/<prefix>_<NN>``; an existing bag is never overwritten (the
+One bag per demonstration, ``<out>/<prefix>_<NN>``, and beside its messages the teacher's own steps
+(``teacher_phases.yaml``, from the bridge's ``/lfd/teacher_phases``; :mod:`lfd_data.phases`): ground
+truth for scoring a segmentation, never read by learning; an existing bag is never overwritten (the
 command stops with an error). ``--configurations`` is a configurations YAML file (see
 :func:`lfd_sim_bridge.scene.load_configurations`) or a number N: the scene's default poses
 jittered by up to +-4 cm / +-15 degrees per object (seeded by ``--seed``). The teacher's seed for
@@ -115,6 +117,30 @@ def _call(node, client, request, timeout: float):
     return fut.result()
 
 
+def _save_phases(bag_path: str, demo_id: str, args, seed: int, published: list[str]) -> None:
+    """``teacher_phases.yaml`` beside the bag: the teacher's steps of this run (the bridge's last
+    /lfd/teacher_phases message with this seed), in the demonstration's time (from its first step)."""
+    import json
+
+    from lfd_data import bags
+    from lfd_data.phases import phases_from_steps, save_phases
+
+    runs = [json.loads(x) for x in published]
+    runs = [r for r in runs if int(r.get("seed", -1)) == seed and r.get("task_name") == args.task and r.get("motions")]
+    if not runs:
+        print(f"  {demo_id}: the bridge published no teacher phases; the bag has no teacher_phases.yaml", flush=True)
+        return
+    motions = runs[-1]["motions"]
+    if len(motions) != 1:
+        print(f"  {demo_id}: the teacher made {len(motions)} motions; teacher_phases.yaml holds the first", flush=True)
+    m = motions[0]
+    start_ns = int(bags.bag_custom_data(bag_path)["lfd.start_ns"])
+    save_phases(bag_path, phases_from_steps(
+        demo_id, args.task, int(m["arm"]), [tuple(x) for x in m["steps"]], (int(m["start_ns"]) - start_ns) * 1e-9,
+        variant=args.variant, teacher_seed=seed,
+        source=f"recorded by lfd record from the sim bridge's /lfd/teacher_phases (speed {runs[-1].get('speed', 1.0):g})"))
+
+
 def run(args: argparse.Namespace) -> int:
     import subprocess
 
@@ -187,6 +213,8 @@ def run(args: argparse.Namespace) -> int:
 
     import rclpy
 
+    from std_msgs.msg import String
+
     from lfd_msgs.msg import SceneObject
     from lfd_msgs.srv import ResetScene, RunTeacher, StartRecording, StopRecording
     from lfd_data.conversions import pose_to_msg
@@ -200,6 +228,11 @@ def run(args: argparse.Namespace) -> int:
                                      "max_sighting_age": "0.5"})   # sightings from before the reset do not count
     rclpy.init(domain_id=domain)
     node = rclpy.create_node("lfd_record")
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+
+    teacher_phases: list = []
+    node.create_subscription(String, "/lfd/teacher_phases", lambda m: teacher_phases.append(m.data),
+                             QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     code = 0
     try:
         reset = node.create_client(ResetScene, "/lfd/reset_scene")
@@ -228,6 +261,7 @@ def run(args: argparse.Namespace) -> int:
             if not r.success:
                 raise RuntimeError(f"{demo_id}: {r.message}")
             seed = args.seed + args.index_start - 1 + i
+            teacher_phases.clear()
             t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed, seed=seed,
                                                       from_current_state=bool(args.correction)), args.timeout)
             s = _call(node, stop_rec, StopRecording.Request(), 120)
@@ -235,6 +269,7 @@ def run(args: argparse.Namespace) -> int:
                 raise RuntimeError(f"{demo_id}: teacher failed: {t.message} (the partial bag is kept: {s.bag_path})")
             if not s.success:
                 raise RuntimeError(f"{demo_id}: {s.message}")
+            _save_phases(s.bag_path, demo_id, args, seed, teacher_phases)
             size = sum(f.stat().st_size for f in pathlib.Path(s.bag_path).iterdir()) / 1024
             print(f"  {demo_id}: configuration {k if config is not None else '(current state)'}, variant {args.variant or '-'}, seed {seed}: {s.num_steps} steps, "
                   f"{size:.0f} KiB, {time.monotonic() - t_wall:.0f} s  ({t.message})", flush=True)

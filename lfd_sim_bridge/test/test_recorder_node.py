@@ -403,6 +403,17 @@ def test_lfd_record_makes_one_bag_per_demonstration_and_never_overwrites(tmp_pat
     np.testing.assert_allclose(d.object_poses[0, 0, :3], truth["marker_holder"][:3], atol=0.01)
     np.testing.assert_allclose(d.object_poses[0, 1, :3], truth["checkbox_robot"][:3], atol=0.01)
     assert d.left_pose[-1, 2] > d.left_pose[0, 2] + 0.3          # over_head: the hand ends up high
+    # the teacher's own steps beside the bag (scoring only), in the demonstration's time: the
+    # gripper closes in the grasp, the hand rises over the head in the last step
+    from lfd_data.phases import load_phases
+
+    ph = load_phases(tmp_path / "out" / "wb_01")
+    assert [n for n, _, _ in ph.phases] == ["reach_marker", "grasp_lift", "over_head"] and ph.teacher_seed == 4
+    closed = d.left_gripper < 0.5 * (d.left_gripper.max() + d.left_gripper.min())
+    assert ph.step_names(d.times)[int(np.argmax(closed))] == "grasp_lift"
+    _, t0, t1 = ph.phases[-1]
+    assert np.interp(t1, d.times, d.left_pose[:, 2]) > np.interp(t0, d.times, d.left_pose[:, 2]) + 0.2
+    assert abs(np.interp(t1, d.times, d.left_pose[:, 2]) - d.left_pose[-1, 2]) < 0.01
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "exist already" in again.stderr
 
