@@ -21,6 +21,8 @@ SUBCOMMANDS = {
     "fsa": ("lfd_fsa.cli", "build the task FSA (with semantic splitting) and draw it"),
     "record": ("lfd_sim_bridge.record_cli", "record demonstrations with the simulated PR2 and its scripted teacher into bags"),
     "bag": ("lfd_sim_bridge.bag_cli", "inspect, check and repair demonstration bags"),
+    "score": ("lfd_executive.evaluation", "score a model or segmentation: sharing across demonstrations, Hamming distance "
+                                          "to the teacher's phases, how the coordinate frames were decided"),
 }
 
 
@@ -71,7 +73,39 @@ def main(argv: list[str] | None = None) -> int:
         raise
     sub = argparse.ArgumentParser(prog=f"lfd {argv[0]}", description=SUBCOMMANDS[argv[0]][1])
     module.add_arguments(sub)
-    return int(module.run(sub.parse_args(argv[1:])) or 0)
+    args = sub.parse_args(argv[1:])
+    return run_command(f"lfd {argv[0]}", module.run, args)
+
+
+def run_command(prog: str, run, args: argparse.Namespace) -> int:
+    """The one rule every subcommand ends by: its own status, or one line and a non-zero status.
+
+    A bad input or an unwritable output (:class:`lfd_data.DataError`, ``OSError``) -> ``prog: ...``
+    and status 1; Ctrl-C -> ``prog: interrupted`` and 130; a closed standard output (``lfd bag
+    info | head``) ends quietly with the status of a pipe (141, SIGPIPE). Anything else is a bug
+    and keeps its traceback.
+    """
+    from lfd_data import DataError
+
+    try:
+        return int(run(args) or 0)
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        try:   # nothing more can be written to stdout; keep Python's exit flush quiet too
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except OSError:
+            pass
+        return 141
+    except DataError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        print(f"{prog}: {exc.strerror or exc}{':' + where if where else ''}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
