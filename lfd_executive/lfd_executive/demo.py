@@ -343,6 +343,9 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
                 figures[title] = name
             else:
                 figures[title] = f"model/{name}"
+    from lfd_executive.evaluation import demo_scores
+
+    scores, score_lines = demo_scores(model_dir, trials)   # sharing, Hamming to the teacher, frames: cluster or tie
     report = {
         "task": args.task, "method": args.method, "seed": args.seed, "chains": args.chains, "iterations": args.iterations,
         "segmentation_settings": dict(settings or {}), "model_dir": str(model_dir), "learning": learn_message,
@@ -351,6 +354,7 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
     }
     if comparison:
         report["comparison"] = {m: {"successes": int(sum(r)), "trials": [bool(x) for x in r]} for m, r in comparison.items()}
+    report["segmentation_scores"] = scores
     (out / "report.json").write_text(json.dumps(report, indent=1))
     lines = [f"# lfd demo: {args.task}", "",
              f"- method: **{args.method}**, seed {args.seed}, {args.chains} chains x {args.iterations} iterations"
@@ -358,10 +362,11 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
              f"- {learn_message}",
              f"- **{report['successes']} / {report['trials_total']} trials succeeded** "
              f"({report['unreachable']} unreachable), wall time {wall:.0f} s", "",
-             "| trial | objects | result | detail | primitives (node / frame) |", "|---|---|---|---|---|"]
+             "| trial | objects | result | detail | primitives (node / frame, decided by a cluster or a tie-break) |",
+             "|---|---|---|---|---|"]
     for t in trials:
         objs = "; ".join(f"{k}: {v.get('position') if isinstance(v, dict) else v}" for k, v in t["objects"].items())
-        prims = ", ".join(f"{p['node']}/{p['frame']}" for p in t["primitives"])
+        prims = ", ".join(f"{p['node']}/{p['frame']} ({p.get('frame_decided_by', '?')})" for p in t["primitives"])
         lines.append(f"| {t['configuration']} | {objs} | {t['status']} | {t['detail']} | {prims} |")
     lines.append("")
     if comparison:
@@ -371,6 +376,7 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
         for m, r in comparison.items():
             lines.append(f"| {m} | " + " | ".join("success" if x else "failure" for x in r) + f" | {sum(r)} / {len(r)} |")
         lines.append("")
+    lines += score_lines
     for title, path in figures.items():
         lines += [f"## {title}", "", f"![{title}]({path})", ""]
     (out / "report.md").write_text("\n".join(lines))

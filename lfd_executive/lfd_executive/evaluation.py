@@ -224,3 +224,37 @@ def run(args: argparse.Namespace) -> int:
         tmp.write_text(json.dumps(scores, indent=1))
         os.replace(tmp, args.json)
     return 0
+
+
+def demo_scores(model_dir, trials: list[dict]) -> tuple[dict, list[str]]:
+    """The scores for ``lfd demo``'s report: (JSON part, markdown lines). Marks every replayed
+    primitive of ``trials`` with ``frame_decided_by`` (cluster / tie / none)."""
+    model_dir = pathlib.Path(model_dir)
+    lines = ["## Segmentation and frames against the thesis (Fig. 4.4, Ch. 4.4.3)", ""]
+    try:
+        seg, _ = load_target(model_dir)
+        scores = score_segmentation(seg, source_bags(model_dir))
+        frames, by_key = frame_scores(model_dir, seg)
+    except DataError as exc:
+        return {"error": str(exc)}, lines + [f"scores not available: {exc}", ""]
+    scores["frames"] = frames
+    scores["replayed_frames"] = replayed_frames(trials, by_key)
+    ham = scores["hamming_to_teacher"]
+    lines += [f"- sharing: **{scores['shared_fraction']:.2f}** of the time steps are in motion categories used by at least "
+              f"{scores['shared_needs_other_demos']} of the other demonstrations ({scores['num_motion_categories']} categories, "
+              f"{len(scores['single_demo_categories'])} used by one demonstration only)",
+              "- Hamming distance to the teacher's phases (one matching of categories to skills for all demonstrations): "
+              + (f"**{ham:.3f}**; " + ", ".join(f"{k} -> {v}" for k, v in scores["category_to_skill"].items())
+                 if ham is not None else "not available (no teacher_phases.yaml beside the bags)")]
+    rf = scores["replayed_frames"]
+    if rf["fraction_from_cluster"] is not None:
+        lines.append(f"- frames of the replayed primitives: {rf['cluster']} from a cluster larger than the others', {rf['tie']} "
+                     f"from a tie-break, {rf['none']} none, {rf['unknown']} unknown (**{rf['fraction_from_cluster']:.2f}** "
+                     f"from clusters); of all {frames['segments']} segments: {frames['fraction_from_cluster']:.2f}")
+    lines += ["", "| demonstration | segments | categories | shares (with >= "
+              f"{scores['shared_needs_other_demos']} others) | its own | shared steps | Hamming to teacher |", "|---|---|---|---|---|---|---|"]
+    for d in scores["per_demo"]:
+        h = f"{d['hamming_to_teacher']:.3f}" if "hamming_to_teacher" in d else "-"
+        lines.append(f"| {d['demo_id']} | {d['segments']} | {d['categories']} | {d['shares']} | {d['own']} | "
+                     f"{d['shared_fraction']:.2f} | {h} |")
+    return scores, lines + [""]

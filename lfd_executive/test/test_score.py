@@ -83,6 +83,10 @@ def test_model_frames_decided_by_clusters_and_ties(tmp_path):
         counts = evaluation.replayed_frames(trials, by_key)
         assert counts["unknown"] == 1 and sum(counts[k] for k in ("cluster", "tie", "none")) == 3
         assert all("frame_decided_by" in p for p in trials[0]["primitives"])
+        scores, lines = evaluation.demo_scores(model, trials)      # lfd demo's report section
+        assert scores["replayed_frames"]["unknown"] == 1 and scores["shared_fraction"] == 1.0
+        assert any("Hamming distance to the teacher's phases" in x and "0.000" in x for x in lines)
+        assert sum(x.startswith("| pp_0") for x in lines) == len(ds)
 
 
 def evaluation_dict(decision) -> dict:
