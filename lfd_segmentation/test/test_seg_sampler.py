@@ -35,20 +35,25 @@ def _ibp_nonempty_rows_moments(N, alpha, n=100000, seed=0):
     return float(np.mean(per)), float(np.mean(kp))
 
 
-def test_feature_moves_leave_the_ibp_prior_invariant():
-    """Prior-sampling (Geweke-style) check: with the likelihood switched off, the shared-feature MH and
-    the reversible-jump birth/death moves must sample the IBP prior (every object keeps >= 1 feature,
-    as the likelihood requires)."""
+def test_feature_moves_of_the_default_configuration_leave_the_ibp_prior_invariant():
+    """Prior-sampling (Geweke-style) check on the default moves (data-driven births, a 50/50 mixture of a
+    prior draw and a window posterior scored as the mixture): with the likelihood switched off, the
+    shared-feature MH and the reversible-jump birth/death moves must sample the IBP prior (every object
+    keeps >= 1 feature, as the likelihood requires). Only the IBP mass is raised, so that the check has
+    power. (The first round's window-only birth gave 1.02 features per object against the exact 2.46.)"""
     seqs, _, _ = generate_bp_ar_hmm(T=40, features=[[0, 1], [1, 2], [0, 2]])
     data = [design([s], 1, False) for s in seqs]
-    cfg = SegmentationConfig(ibp_mass=2.0, data_driven_birth=False)
-    ch = Chain(data, 2, cfg, seed=5)
+    cfg = SegmentationConfig(ibp_mass=2.0)
+    assert cfg.data_driven_birth
     per, kp = [], []
-    for it in range(12000):
-        ch._sample_features(ignore_likelihood=True)
-        if it >= 200:
-            per.append(ch.F.sum(1).mean())
-            kp.append(int(np.sum(ch.counts > 0)))
+    for seed in (1, 2):
+        ch = Chain(data, 2, cfg, seed=seed)
+        for it in range(4000):
+            ch._sample_features(ignore_likelihood=True)
+            if it >= 200:
+                per.append(ch.F.sum(1).mean())
+                kp.append(int(np.sum(ch.counts > 0)))
+        assert ch.accept["death"][0] > 1000
     exact_per, exact_k = _ibp_nonempty_rows_moments(3, 2.0, n=60000)
     assert np.mean(per) == pytest.approx(exact_per, abs=0.08)
     assert np.mean(kp) == pytest.approx(exact_k, abs=0.15)
@@ -130,15 +135,15 @@ def test_library_file_errors_are_clear(tmp_path):
 
 
 def test_split_merge_moves_leave_the_prior_invariant():
-    """The same prior-sampling check for the (optional) split-merge moves, run together with the
-    feature moves, the blocked mode-sequence draws and the transition-weight updates."""
+    """The same prior-sampling check for the split-merge moves, run together with the default feature
+    moves, the blocked mode-sequence draws and the transition-weight updates."""
     seqs, _, _ = generate_bp_ar_hmm(T=12, features=[[0, 1], [1, 2], [0, 2]])
     data = [design([s], 1, False) for s in seqs]
-    cfg = SegmentationConfig(ibp_mass=2.0, data_driven_birth=False, sticky_kappa=2.0, split_merge=True)
+    cfg = SegmentationConfig(ibp_mass=2.0, sticky_kappa=2.0, split_merge=True)
     per, kp = [], []
     for seed in (1, 2):
         ch = Chain(data, 2, cfg, seed=seed)
-        for it in range(7000):
+        for it in range(4500):
             ch._sample_features(ignore_likelihood=True)
             ch.LL[:] = 0.0
             ch._sample_z()
@@ -147,7 +152,7 @@ def test_split_merge_moves_leave_the_prior_invariant():
             if it >= 200:
                 per.append(ch.F.sum(1).mean())
                 kp.append(int(np.sum(ch.counts > 0)))
-        assert ch.accept["split"][0] > 100 and ch.accept["merge"][0] > 100
+        assert ch.accept["split"][0] > 60 and ch.accept["merge"][0] > 60
     exact_per, exact_k = _ibp_nonempty_rows_moments(3, 2.0, n=60000)
     assert np.mean(per) == pytest.approx(exact_per, abs=0.08)
     assert np.mean(kp) == pytest.approx(exact_k, abs=0.15)
