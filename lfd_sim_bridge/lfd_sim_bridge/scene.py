@@ -3,7 +3,9 @@
 A scene is read from YAML (built-ins in ``data/scenes/``: ``"pick_and_place"`` (thesis Ch. 4.5.1:
 a small red block and a larger green block) and ``"whiteboard"`` (thesis Ch. 4.5.3: a marker in a
 holder with a fiducial on its front, and three checkboxes "robot", "male", "female" on a
-whiteboard, each with its own fiducial one inch to its left)).
+whiteboard, each with its own fiducial one inch to its left)) and ``"table_assembly"`` (thesis
+Ch. 5.4.1: an upside-down tabletop with a threaded hole and a table leg with its screw, each with
+a fiducial; :mod:`lfd_sim_bridge.table_assembly`).
 
 API::
 
@@ -23,7 +25,9 @@ An object pose is written as::
     pose: {position: [x, y, z], quaternion: [qx, qy, qz, qw]}
 
 Object fields: ``id``, ``shape`` (``box``: size [x, y, z]; ``cylinder``: size [radius, height];
-``container``: an open-top box, size [x, y, z], ``wall`` thickness), ``rgba``, ``mass`` (kg; 0 means
+``container``: an open-top box, size [x, y, z], ``wall`` thickness; ``leg``: a square table leg
+with a screw protruding from its -z end, size [width, length, screw diameter, screw length], its
+frame at the centre of the wooden part, see :mod:`lfd_sim_bridge.table_assembly`), ``rgba``, ``mass`` (kg; 0 means
 static, fixed in place), ``friction``, ``pose`` (of the object's centre), and optionally ``marker``:
 ``{id: <ArUco DICT_4X4_50 id>, size: <black square side, m>, face: top|front|back|left|right}`` or
 ``{id, size, offset: {position: [...], quaternion: [...]}}`` (marker pose in the object frame; the
@@ -57,8 +61,8 @@ from lfd_data.model import DataError
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 SCENE_DIR = DATA_DIR / "scenes"
-BUILTIN_SCENES = ("pick_and_place", "whiteboard")
-SHAPES = ("box", "cylinder", "container")
+BUILTIN_SCENES = ("pick_and_place", "whiteboard", "table_assembly")
+SHAPES = ("box", "cylinder", "container", "leg")
 FACES = ("top", "front", "back", "left", "right")
 
 
@@ -108,6 +112,8 @@ class SceneObject:
 
     @property
     def half_height(self) -> float:
+        if self.shape == "leg":        # standing upright on its screw's tip
+            return float(self.size[1] / 2 + self.size[3])
         return float(self.size[1] / 2 if self.shape == "cylinder" else self.size[2] / 2)
 
     @property
@@ -115,6 +121,8 @@ class SceneObject:
         if self.shape == "cylinder":
             r, h = self.size
             return np.array([r, r, h / 2])
+        if self.shape == "leg":        # the wooden part (the screw protrudes below it)
+            return np.array([self.size[0] / 2, self.size[0] / 2, self.size[1] / 2])
         return np.asarray(self.size, float) / 2
 
 
@@ -298,7 +306,7 @@ def _parse_object(d: Mapping, table: Table, where: str, parsed: Mapping[str, Sce
     shape = d.get("shape", "box")
     if shape not in SHAPES:
         raise SceneError(f"{where}: shape must be one of {SHAPES}, got {shape!r}")
-    size = _floats(d.get("size"), 2 if shape == "cylinder" else 3, "size", where)
+    size = _floats(d.get("size"), {"cylinder": 2, "leg": 4}.get(shape, 3), "size", where)
     if min(size) <= 0:
         raise SceneError(f"{where}: sizes must be positive, got {size}")
     rgba = _floats(d.get("rgba", (0.7, 0.7, 0.7, 1.0)), 4, "rgba", where)
@@ -401,11 +409,14 @@ def load_configurations(path: str | Path) -> tuple[str, list[dict[str, Any]]]:
         raise SceneError(f"configurations file {path}: needs 'scene' and a list 'configurations'")
     scene_name = str(d.get("scene", "pick_and_place"))
     scene = load_scene(scene_name)
+    if not d["configurations"]:
+        raise SceneError(f"configurations file {path}: the list 'configurations' is empty")
     configs = []
     for i, c in enumerate(d["configurations"]):
         if not isinstance(c, Mapping):
             raise SceneError(f"configurations file {path}: entry {i} must map object ids to poses")
-        scene.with_object_poses(c)          # validates ids and poses now, with a clear message
+        # validates ids and poses now, with a clear message, and that the objects can stand there
+        check_configuration(scene.with_object_poses(c), f"configurations file {path}, configuration {i + 1}")
         configs.append(dict(c))
     return scene_name, configs
 
@@ -414,3 +425,55 @@ def object_pose_on_top(base: SceneObject, top: SceneObject, base_pose: np.ndarra
     """World pose of ``top`` resting centred on ``base`` (same yaw)."""
     bp = base.pose if base_pose is None else base_pose
     return pose_compose(bp, np.array([0, 0, base.half_height + top.half_height, 0, 0, 0, 1.0]))
+
+
+def _footprint_overlap(a: SceneObject, b: SceneObject, margin: float = 0.0) -> bool:
+    """Do the (yawed) rectangular footprints of ``a`` and ``b`` overlap? (separating-axis test)"""
+    corners, axes = [], []
+    for o in (a, b):
+        yaw = quat_yaw(o.pose[3:])
+        c, s = np.cos(yaw), np.sin(yaw)
+        ux, uy = np.array([c, s]), np.array([-s, c])
+        hx, hy = o.half_extents[:2] + margin
+        corners.append(np.array([o.pose[:2] + sx * hx * ux + sy * hy * uy for sx in (-1, 1) for sy in (-1, 1)]))
+        axes += [ux, uy]
+    for axis in axes:
+        pa, pb = corners[0] @ axis, corners[1] @ axis
+        if pa.max() <= pb.min() or pb.max() <= pa.min():
+            return False
+    return True
+
+
+def _vertical_half_extent(o: SceneObject) -> float:
+    """Half the object's height as it is posed (its box, rotated; an upright leg's screw counts)."""
+    rot = quat_to_matrix(np.asarray(o.pose[3:], float))
+    h = float(np.abs(rot[2, :]) @ o.half_extents)
+    upright = abs(rot[2, 2]) > 0.99
+    return max(h, o.half_height) if upright else h
+
+
+def check_configuration(scene: Scene, where: str = "configuration") -> Scene:
+    """Refuse object poses a real table could not hold: an object (not attached to another) whose
+    centre is off the table top, whose bottom is below the table top (more than 5 mm), or which
+    overlaps another object (footprints intersect and their heights overlap). Returns ``scene``."""
+    t = scene.table
+    lo = np.asarray(t.position, float) - np.asarray(t.size[:2], float) / 2
+    hi = np.asarray(t.position, float) + np.asarray(t.size[:2], float) / 2
+    free = [o for o in scene.objects if not o.attached_to]
+    for o in free:
+        x, y, z = (float(v) for v in o.pose[:3])
+        if not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1]):
+            raise SceneError(f"{where}: {o.id} at ({x:.3f}, {y:.3f}) is off the table (its top spans x {lo[0]:.2f} .. "
+                             f"{hi[0]:.2f}, y {lo[1]:.2f} .. {hi[1]:.2f} m)")
+        bottom = z - _vertical_half_extent(o)
+        if bottom < t.height - 0.005:
+            raise SceneError(f"{where}: {o.id}'s bottom is {100 * (t.height - bottom):.1f} cm below the table top "
+                             f"(z {z:.3f} m)")
+    for i, a in enumerate(free):
+        for b in free[i + 1:]:
+            ha, hb = _vertical_half_extent(a), _vertical_half_extent(b)
+            za, zb = (a.pose[2] - ha, a.pose[2] + ha), (b.pose[2] - hb, b.pose[2] + hb)
+            if za[0] < zb[1] - 1e-3 and zb[0] < za[1] - 1e-3 and _footprint_overlap(a, b):
+                raise SceneError(f"{where}: {a.id} at ({a.pose[0]:.3f}, {a.pose[1]:.3f}) and {b.id} at "
+                                 f"({b.pose[0]:.3f}, {b.pose[1]:.3f}) overlap")
+    return scene

@@ -195,6 +195,15 @@ class Pr2Sim:
         self._traj: list[_Trajectory | None] = [None, None]
         self._gripper_target = [GRIPPER_MAX, GRIPPER_MAX]
         self._grasp: list[tuple[int, str, float] | None] = [None, None]   # (constraint, object, opening)
+        # Task models that live in the physics (the table assembly's screw): called after every
+        # step / at reset; grasp checks per object id: fn(sim, arm, body) -> "" (the pads really
+        # close on it) or the reason of a miss (then the pads pass it by until the gripper opens)
+        self._step_hooks: list[Callable[["Pr2Sim"], None]] = []
+        self._reset_hooks: list[Callable[["Pr2Sim"], None]] = []
+        self._grasp_checks: dict[str, Callable[["Pr2Sim", int, int], str]] = {}
+        self._refused: list[int | None] = [None, None]     # body whose grasp was refused, per arm
+        self.last_grasp_miss: list[str] = ["", ""]         # reason of each arm's last refused grasp
+        self.table_assembly = None
         self._build_scene(scene)
         self.reset()
 
@@ -233,6 +242,12 @@ class Pr2Sim:
             self._bodies[obj.id] = self._make_object(obj)
             self._scene_bodies.append(self._bodies[obj.id])
         self.scene = scene
+        self._step_hooks, self._reset_hooks, self._grasp_checks = [], [], {}
+        self._refused = [None, None]
+        self.table_assembly = None
+        if any(o.shape == "leg" for o in scene.objects):
+            from .table_assembly import TableAssembly
+            self.table_assembly = TableAssembly(self)      # the screw joint, the leg's grasp check
 
     def _make_object(self, obj) -> int:
         c = self._cid
@@ -245,6 +260,15 @@ class Pr2Sim:
             r, h = obj.size
             col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=r, height=h, physicsClientId=c)
             vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=r, length=h, rgbaColor=rgba, physicsClientId=c)
+        elif obj.shape == "leg":       # square leg, screw protruding along -z (table_assembly)
+            w, length, sd, sl = obj.size
+            zs = -(length / 2 + sl / 2)
+            col = pb.createCollisionShapeArray([pb.GEOM_BOX, pb.GEOM_CYLINDER], halfExtents=[[w / 2, w / 2, length / 2], [0, 0, 0]],
+                                               radii=[0, sd / 2], lengths=[0, sl],
+                                               collisionFramePositions=[[0, 0, 0], [0, 0, zs]], physicsClientId=c)
+            vis = pb.createVisualShapeArray([pb.GEOM_BOX, pb.GEOM_CYLINDER], halfExtents=[[w / 2, w / 2, length / 2], [0, 0, 0]],
+                                            radii=[0, sd / 2], lengths=[0, sl], visualFramePositions=[[0, 0, 0], [0, 0, zs]],
+                                            rgbaColors=[rgba, [0.6, 0.6, 0.62, 1]], physicsClientId=c)
         else:   # container: floor + 4 walls
             sx, sy, sz = obj.size
             w = obj.wall
@@ -297,6 +321,8 @@ class Pr2Sim:
             pb.stepSimulation(physicsClientId=self._cid)
             self._steps += 1
             self._update_grasps()
+            for hook in self._step_hooks:
+                hook(self)
 
     # -- joints ---------------------------------------------------------------------------------
     def arm_joint_names(self, arm) -> list[str]:
@@ -392,6 +418,8 @@ class Pr2Sim:
     def _update_grasps(self) -> None:
         c = self._cid
         for a in (0, 1):
+            if self._refused[a] is not None:
+                self._retry_refused(a)
             if self._grasp[a] is not None:
                 continue
             opening = self.gripper_opening(a)
@@ -402,7 +430,13 @@ class Pr2Sim:
                 if cp[3] in self._finger_links[a] and cp[2] in self._dynamic_bodies():
                     touching.setdefault(cp[2], set()).add(cp[3])
             for body, links in touching.items():
-                if links == self._finger_links[a]:
+                if links == self._finger_links[a] and body != self._refused[a]:
+                    oid = next(k for k, v in self._bodies.items() if v == body)
+                    check = self._grasp_checks.get(oid)
+                    miss = check(self, a, body) if check is not None else ""
+                    if miss:
+                        self._refuse_grasp(a, body, miss)
+                        continue
                     palm = pb.getLinkState(self._robot, self._palm[a], computeForwardKinematics=True,
                                            physicsClientId=c)
                     wp = _pose(palm[0], palm[1])     # constraint frames are relative to the COM frame
@@ -412,7 +446,6 @@ class Pr2Sim:
                                                list(rel[:3]), [0, 0, 0], list(rel[3:]), [0, 0, 0, 1],
                                                physicsClientId=c)
                     pb.changeConstraint(cons, maxForce=GRASP_MAX_FORCE, physicsClientId=c)
-                    oid = next(k for k, v in self._bodies.items() if v == body)
                     self._grasp[a] = (cons, oid, opening)
                     # stop squeezing: hold the pads on the object's surface
                     for j in self._finger_idx[a]:
@@ -421,6 +454,32 @@ class Pr2Sim:
                                                  force=FINGER_FORCE, maxVelocity=FINGER_SPEED,
                                                  positionGain=0.5, physicsClientId=c)
                     break
+
+    def _refuse_grasp(self, a: int, body: int, reason: str) -> None:
+        """A missed grasp (an object's grasp check said the pads do not close flat on it): the
+        object slips out between the pads, modelled by letting the pads pass it by (no contact)
+        until the gripper is opened again and clear of it."""
+        for link in self._finger_links[a]:
+            pb.setCollisionFilterPair(self._robot, body, link, -1, 0, physicsClientId=self._cid)
+        self._refused[a] = body
+        self.last_grasp_miss[a] = reason
+
+    def _retry_refused(self, a: int) -> None:
+        body = self._refused[a]
+        if self._gripper_target[a] <= self.gripper_opening(a) + 0.004 and self._gripper_target[a] < GRIPPER_MAX - 0.005:
+            return          # still closing or closed: the object stays slipped out
+        for link in self._finger_links[a]:
+            if pb.getClosestPoints(self._robot, body, 0.002, linkIndexA=link, physicsClientId=self._cid):
+                return      # a pad still overlaps it
+        self._allow_grasp(a)
+
+    def _allow_grasp(self, a: int) -> None:
+        body = self._refused[a]
+        if body is None:
+            return
+        for link in self._finger_links[a]:
+            pb.setCollisionFilterPair(self._robot, body, link, -1, 1, physicsClientId=self._cid)
+        self._refused[a] = None
 
     def _dynamic_bodies(self) -> set[int]:
         return {self._bodies[o.id] for o in self.scene.objects if not o.static}
@@ -494,6 +553,10 @@ class Pr2Sim:
             b = self._bodies[obj.id]
             pb.resetBasePositionAndOrientation(b, list(obj.pose[:3]), list(obj.pose[3:]), physicsClientId=c)
             pb.resetBaseVelocity(b, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+        for a in (0, 1):
+            self._allow_grasp(a)
+        for hook in self._reset_hooks:
+            hook(self)
 
     def hold(self) -> None:
         """Stop now: cancel trajectories and hold the arms and grippers where they are."""

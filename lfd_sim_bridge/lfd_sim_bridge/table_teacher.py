@@ -1,0 +1,459 @@
+"""The scripted two-arm teacher of the table assembly (thesis Ch. 5.4.1) and its two corrections.
+
+A closed-loop demonstrator: :func:`table_assembly_motions` is a generator of
+:class:`lfd_sim_bridge.teacher.ArmMotion`; each motion is planned from the simulator's state at the
+moment the previous one has finished (as a person watches and feels what happened), so the
+search stops when the screw slides in and the turning stops when the leg is tight. Run it with
+:func:`run_in_sim` (in-process) or through ``/lfd/run_teacher`` (the bridge executes the motions
+one by one and publishes each motion's arm on ``/lfd/active_arm``).
+
+The demonstration (thesis: "pick up the leg, insert the screw-end into the hole in the tabletop,
+switch arms to grasp the top of the leg, hold the tabletop in place, and screw in the leg until it
+is tight"), arm A being the arm on the leg's side, B the other:
+
+1. ``reach_leg`` / ``grasp_leg``: A above the leg's centre, top-down, the pads across the leg;
+   descend, close; ``lift_leg``: lift it and turn it upright (screw down) over the hole;
+2. ``insert``: lower the screw onto the board at the hole as the teacher sees it (a few mm off:
+   a person's estimate), then slide it around the hole on an outward spiral (2.5 mm per
+   revolution, up to 14 mm) until it slides in ("sliding the screw around the area of the hole
+   until it slides in");
+3. ``switch_arms``: B grasps the top of the leg from above; A lets go, backs off and
+   ``hold_tabletop``: presses on the tabletop beside the hole;
+4. ``screw``: B turns its wrist clockwise in half turns, following the thread down, until the
+   leg is tight; ``release``: B opens and both arms return home.
+
+Person-like variation from ``rng``: speeds, approach heights, the grasp offset along the leg, the
+first touch-down error at the hole, the spiral's phase, the turning speed, where A holds the top.
+
+Grasp yaw: a person turns the wrist with the leg. ``variant="nominal_grasp"`` instead reaches and
+grasps as the straight-leg demonstrations do, the wrist yaw following the leg's by at most
+``NOMINAL_YAW_RANGE_DEG`` (30 deg), reaching only as far as the arm goes (fully extended short of
+a far leg), then lifts and stops: the stand-in for a replayed grasp skill; it misses at difficult
+angles (pads > 15 deg off the leg's faces) and for far legs, and it is what brings the robot into
+the contingencies for the corrections.
+
+Corrections (``from_current_state=True``, thesis Ch. 5.3.3), from whatever state the robot is in:
+if the leg is not held, the gripper opens and backs off, and the leg is grasped again with the
+wrist turned to it (``regrasp``); if its centre is out of reach, the leg is first grasped near
+its closer end, pulled towards the robot and put down (``pull_closer``), then re-grasped at its
+centre; then the task carries on as in the demonstration. If the leg is already in the hand the
+demonstration carries on from the lift.
+"""
+from __future__ import annotations
+
+from typing import Iterator
+
+import numpy as np
+
+from lfd_data.geometry import matrix_to_quat, pose_compose, pose_inverse, quat_angle, quat_to_matrix
+from lfd_data.model import ARM_NAMES
+
+from . import table_assembly as ta
+from .kinematics import Pr2Kinematics
+from .teacher import GRIPPER_OPEN, ArmMotion, TeacherError, _Move, _Planner, _default_kinematics, _rng, down_quat
+
+VARIANTS = ("", "nominal_grasp")
+NOMINAL_YAW_RANGE_DEG = 30.0
+RATE = 50.0
+SHOULDER_Y = 0.188          # shoulder pan axes at torso (0, +-0.188)
+SEARCH_GROWTH = 0.0025      # m of spiral radius per revolution
+SEARCH_MAX_RADIUS = 0.014
+HALF_TURN = np.pi
+
+
+class _Ctx:
+    def __init__(self, sim, rng, speed, kin):
+        self.sim, self.rng, self.speed, self.kin = sim, rng, speed, kin
+        self.t = 0.0            # demonstration time of the next motion
+
+    def q(self, arm):
+        return self.sim.arm_positions(arm)
+
+    def tool(self, arm):
+        return self.kin.fk(arm, self.q(arm))
+
+    def poses(self):
+        return self.sim.object_poses()
+
+    def planner(self, arm) -> _Planner:
+        return _Planner(self.tool(arm), self.sim.gripper_target(arm), self.rng, self.speed)
+
+    def motion(self, arm: int, pl: _Planner, what: str) -> ArmMotion:
+        """The planner's moves as a joint trajectory from the arm's current configuration."""
+        q0 = self.q(arm)
+        times, poses, grip, steps = pl.sample(RATE)
+        tr = self.kin.ik_trajectory(arm, poses, q0)
+        if not tr.all_ok:
+            i = int(np.argmax(~tr.ok))
+            raise TeacherError(f"table_assembly: {what} is out of the {ARM_NAMES[arm]} arm's reach at t={times[i]:.2f} s "
+                               f"(tool at {np.round(poses[i, :3], 3).tolist()} in the torso frame, "
+                               f"{tr.pos_err[i] * 1000:.0f} mm off)")
+        q = tr.q.copy()
+        q[0] = q0
+        return self._timed(ArmMotion(arm=arm, times=times, q=q, gripper=grip, poses=poses, steps=steps))
+
+    def joint_motion(self, arm, q1, duration, gripper, step) -> ArmMotion:
+        q0 = self.q(arm)
+        n = max(2, int(np.ceil(duration * RATE)) + 1)
+        s = np.linspace(0, 1, n)
+        s = s * s * s * (10 - 15 * s + 6 * s * s)
+        times = np.linspace(0, duration, n)
+        q = q0 + s[:, None] * (np.asarray(q1) - q0)
+        g = np.full(n, float(gripper))
+        return self._timed(ArmMotion(arm=arm, times=times, q=q, gripper=g, poses=self.kin.fk(arm, q),
+                                     steps=[(step, 0.0, duration)]))
+
+    def _timed(self, m: ArmMotion) -> ArmMotion:
+        m.times = m.times + self.t
+        m.steps = [(n, a + self.t, b + self.t) for n, a, b in m.steps]
+        self.t = float(m.times[-1])
+        return m
+
+    def reachable(self, arm, pose, seed=None) -> bool:
+        return self.kin.ik(arm, pose, self.q(arm) if seed is None else seed, restarts=3).ok
+
+
+def _with_z(p, dz):
+    p = np.array(p, float)
+    p[2] += dz
+    return p
+
+
+def _leg_axis(leg):
+    return quat_to_matrix(leg[3:])[:, 2]
+
+
+def _grasp_yaws(leg) -> list[float]:
+    """Top-down grasp yaws (down_quat) that close the pads across a lying leg, across its faces."""
+    a = _leg_axis(leg)
+    base = float(np.arctan2(a[1], a[0]))          # closing axis (-sin y, cos y) perpendicular to a: y = axis angle
+    return [base, base + np.pi, base - np.pi]
+
+
+def _choose_yaw(ctx, arm, point, yaws, nominal=False):
+    """The yaw (of candidates) reachable at ``point`` closest to the arm's straight-leg yaw."""
+    straight = np.pi / 2 if arm == 0 else -np.pi / 2       # leg along y: closing along x
+    best = None
+    for y in yaws:
+        y_wrapped = float((y - straight + np.pi) % (2 * np.pi) - np.pi) + straight
+        if nominal:
+            lim = np.deg2rad(NOMINAL_YAW_RANGE_DEG)
+            y_wrapped = straight + float(np.clip(y_wrapped - straight, -lim, lim))
+        cost = abs(y_wrapped - straight)
+        if best is None or cost < best[0]:
+            best = (cost, y_wrapped)
+    y = best[1]
+    if nominal or ctx.reachable(arm, np.concatenate([point, down_quat(y)])):
+        return y
+    for alt in sorted(yaws, key=lambda v: abs(v - straight)):
+        if ctx.reachable(arm, np.concatenate([point, down_quat(alt)])):
+            return float(alt)
+    return y
+
+
+def _farthest_reach(ctx, arm, target) -> np.ndarray:
+    """The point farthest along the line from the shoulder to ``target`` (same height and
+    orientation) that the arm reaches: fully extended, short of a too-far grasp point."""
+    sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y, target[2]])
+    lo, hi = 0.3, 1.0
+    for _ in range(12):
+        mid = 0.5 * (lo + hi)
+        p = target.copy()
+        p[:3] = sh + mid * (target[:3] - sh)
+        if ctx.reachable(arm, p):
+            lo = mid
+        else:
+            hi = mid
+    p = target.copy()
+    p[:3] = sh + lo * (target[:3] - sh)
+    return p
+
+
+def _grasp_leg(ctx, arm, along: float, nominal: bool, step_reach: str, step_grasp: str) -> Iterator[ArmMotion]:
+    """Reach above the lying leg at ``along`` m from its centre along its axis, descend, close."""
+    rng = ctx.rng
+    leg = ctx.poses()[ta.LEG_ID]
+    a = _leg_axis(leg)
+    point = leg[:3] + along * a + np.array([0, 0, rng.uniform(0.002, 0.006)])
+    yaw = _choose_yaw(ctx, arm, point, _grasp_yaws(leg), nominal=nominal)
+    grasp = np.concatenate([point, down_quat(yaw)])
+    if not ctx.reachable(arm, grasp):
+        if not nominal:
+            raise TeacherError(f"table_assembly: the leg at {np.round(point, 3).tolist()} (torso frame) is out of "
+                               f"the {ARM_NAMES[arm]} arm's reach")
+        grasp = _farthest_reach(ctx, arm, grasp)
+    pl = ctx.planner(arm)
+    if ctx.sim.gripper_target(arm) < GRIPPER_OPEN - 0.01:
+        pl.grip(GRIPPER_OPEN, step_reach)
+    pl.move(_with_z(grasp, rng.uniform(0.08, 0.12)), step_reach, mean_speed=0.28, min_time=1.2, blend=(0.02, 0.08),
+            bow=0.06, bow_up=0.08)
+    pl.move(grasp, step_grasp, mean_speed=0.10, min_time=0.9)
+    pl.grip(0.0, step_grasp, lead=rng.uniform(0.05, 0.12))
+    yield ctx.motion(arm, pl, step_grasp)
+
+
+def _back_off(ctx, arm, step) -> Iterator[ArmMotion]:
+    """Open the hand (if closed) and lift it away from whatever it touched."""
+    pl = ctx.planner(arm)
+    if ctx.sim.gripper_target(arm) < GRIPPER_OPEN - 0.01:
+        pl.grip(GRIPPER_OPEN, step)
+    pl.move(_with_z(ctx.tool(arm), ctx.rng.uniform(0.06, 0.09)), step, mean_speed=0.12, min_time=0.8)
+    yield ctx.motion(arm, pl, step)
+
+
+def _centre_reachable(ctx, arm) -> bool:
+    leg = ctx.poses()[ta.LEG_ID]
+    return any(ctx.reachable(arm, np.concatenate([leg[:3] + [0, 0, 0.004], down_quat(y)])) for y in _grasp_yaws(leg))
+
+
+def _pull_closer(ctx, arm) -> Iterator[ArmMotion]:
+    """Grasp the leg near its closer end, pull it towards the robot, put it down and let go."""
+    rng = ctx.rng
+    leg = ctx.poses()[ta.LEG_ID]
+    a = _leg_axis(leg)
+    sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y, leg[2]])
+    ends = [s * (ta.LEG_LENGTH / 2 - 0.03) for s in (1, -1)]
+    along = min(ends, key=lambda s: np.linalg.norm(leg[:3] + s * a - sh))
+    yield from _grasp_leg(ctx, arm, along, False, "pull_closer", "pull_closer")
+    if ctx.sim.held_object(arm) != ta.LEG_ID:
+        raise TeacherError("table_assembly: the grasp near the leg's end missed")
+    # pull towards the shoulder until the centre is comfortably within reach (+3 cm)
+    tool = ctx.tool(arm)
+    d = sh[:2] - leg[:2]
+    d /= np.linalg.norm(d)
+    pull = 0.06
+    while pull < 0.30:
+        moved = leg.copy()
+        moved[:2] += d * (pull + 0.03)
+        if any(ctx.reachable(arm, np.concatenate([moved[:3] + [0, 0, 0.004], down_quat(y)])) for y in _grasp_yaws(moved)):
+            break
+        pull += 0.03
+    pl = ctx.planner(arm)
+    up = _with_z(tool, 0.015)
+    pl.move(up, "pull_closer", mean_speed=0.08, min_time=0.6)
+    dest = up.copy()
+    dest[:2] += d * pull * rng.uniform(1.0, 1.15)
+    pl.move(dest, "pull_closer", mean_speed=0.12, min_time=1.2)
+    pl.move(_with_z(dest, -0.013), "pull_closer", mean_speed=0.05, min_time=0.6)
+    pl.grip(GRIPPER_OPEN, "pull_closer")
+    pl.move(_with_z(dest, rng.uniform(0.06, 0.09)), "pull_closer", mean_speed=0.12, min_time=0.8)
+    yield ctx.motion(arm, pl, "pull_closer")
+
+
+def _pick_up(ctx, arm, nominal: bool, correcting: bool) -> Iterator[ArmMotion]:
+    """Get the leg into arm's hand (with the corrections if needed)."""
+    sim = ctx.sim
+    tries = 0
+    while sim.held_object(arm) != ta.LEG_ID:
+        if tries >= 3:
+            raise TeacherError("table_assembly: the leg could not be grasped in 3 tries")
+        if sim.gripper_target(arm) < GRIPPER_OPEN - 0.01:
+            yield from _back_off(ctx, arm, "regrasp")
+        if not nominal and not _centre_reachable(ctx, arm):
+            yield from _pull_closer(ctx, arm)
+        step = "regrasp" if (tries or correcting) else "grasp_leg"
+        along = ctx.rng.uniform(-0.012, 0.012)
+        yield from _grasp_leg(ctx, arm, along, nominal, "reach_leg" if step == "grasp_leg" else step, step)
+        tries += 1
+        if nominal:
+            return
+
+
+def _upright_tool_pose(ctx, arm, leg_target_pos_tip, held_leg, tool) -> np.ndarray:
+    """Tool pose that puts the held leg upright (screw down) with its tip at the given point;
+    the leg's yaw about the vertical is chosen reachable and nearest to the present tool turn."""
+    tool_T_leg = pose_compose(pose_inverse(tool), held_leg)
+    best = None
+    for psi in np.deg2rad(np.arange(-180, 180, 15)):
+        Rz = np.array([[np.cos(psi), -np.sin(psi), 0], [np.sin(psi), np.cos(psi), 0], [0, 0, 1.0]])
+        leg_pos = leg_target_pos_tip - Rz @ np.array([0, 0, -(ta.LEG_LENGTH / 2 + ta.SCREW_LENGTH)])
+        target_leg = np.concatenate([leg_pos, matrix_to_quat(Rz)])
+        t = pose_compose(target_leg, pose_inverse(tool_T_leg))
+        cost = float(quat_angle(t[3:], tool[3:]))
+        if best is None or cost < best[0]:
+            if ctx.reachable(arm, t) and ctx.reachable(arm, _with_z(t, 0.12)):
+                best = (cost, t)
+    if best is None:
+        raise TeacherError("table_assembly: no reachable way to hold the leg upright over the hole")
+    return best[1]
+
+
+def _hole(ctx) -> np.ndarray:
+    top = ctx.poses()[ta.TABLETOP_ID]
+    return pose_compose(top, np.concatenate([ta.HOLE_IN_TOP, [0, 0, 0, 1.0]]))[:3]
+
+
+def _insert(ctx, arm) -> Iterator[ArmMotion]:
+    rng, sim = ctx.rng, ctx.sim
+    screw = sim.table_assembly.screw
+    leg = ctx.poses()[ta.LEG_ID]
+    tool = ctx.tool(arm)
+    hole = _hole(ctx)
+    est = hole + np.concatenate([rng.normal(0, 0.003, 2), [0]])     # where the teacher sees the hole
+    above = _upright_tool_pose(ctx, arm, est + [0, 0, rng.uniform(0.03, 0.05)], leg, tool)
+    pl = ctx.planner(arm)
+    pl.move(_with_z(tool, rng.uniform(0.15, 0.19)), "lift_leg", mean_speed=0.15, min_time=1.0, blend=(0.1, 0.25))
+    pl.move(_with_z(above, 0.10), "lift_leg", mean_speed=0.22, min_time=1.6, blend=(0.05, 0.15), bow=0.05)
+    pl.move(above, "insert", mean_speed=0.10, min_time=1.0)
+    yield ctx.motion(arm, pl, "carrying the leg over the hole")
+    # touch down at the estimate, pressing lightly (tip 1 mm into the board's surface)
+    tool = ctx.tool(arm)
+    leg = ctx.poses()[ta.LEG_ID]
+    tip = leg[:3] + quat_to_matrix(leg[3:]) @ screw.tip_in_leg
+    press = _with_z(tool, -(tip[2] - hole[2]) - 0.001)
+    pl = ctx.planner(arm)
+    pl.move(press, "insert", mean_speed=0.04, min_time=0.8)
+    yield ctx.motion(arm, pl, "lowering the screw onto the board")
+    centre = press[:3].copy()
+    centre[:2] += est[:2] - tip[:2]          # the tool where the tip is over the estimated hole
+    phase = rng.uniform(0, 2 * np.pi)
+    rev_time = rng.uniform(1.6, 2.2) / ctx.speed
+    k = 0
+    while not screw.state.engaged:
+        r0 = SEARCH_GROWTH * k / 4
+        if r0 > SEARCH_MAX_RADIUS:
+            raise TeacherError("table_assembly: the screw did not slide into the hole in the search area")
+        pl = ctx.planner(arm)
+        for j in range(1, 5):            # a quarter revolution in 4 via points
+            u = k / 4 + j / 16
+            r = SEARCH_GROWTH * u
+            ang = phase + 2 * np.pi * u
+            p = press.copy()
+            p[:2] = centre[:2] + r * np.array([np.cos(ang), np.sin(ang)])
+            pl.items.append(_Move(p, rev_time / 16, "insert", 0.0))
+            pl._last_pose = p
+        yield ctx.motion(arm, pl, "the sliding search")
+        k += 1
+    # it slid in: straighten the leg over the hole (the hand right above the tip)
+    leg = ctx.poses()[ta.LEG_ID]
+    tool = ctx.tool(arm)
+    tip = leg[:3] + quat_to_matrix(leg[3:]) @ screw.tip_in_leg
+    straight = _upright_tool_pose(ctx, arm, tip, leg, tool)
+    pl = ctx.planner(arm)
+    pl.move(straight, "insert", mean_speed=0.03, min_time=0.6)
+    yield ctx.motion(arm, pl, "straightening the leg")
+
+
+def _switch_arms(ctx, a, b) -> Iterator[ArmMotion]:
+    rng, sim = ctx.rng, ctx.sim
+    leg = ctx.poses()[ta.LEG_ID]
+    Rl = quat_to_matrix(leg[3:])
+    top_end = leg[:3] + Rl[:, 2] * (ta.LEG_LENGTH / 2)
+    face_yaw = float(np.arctan2(Rl[1, 0], Rl[0, 0]))       # closing along the leg's x or y face normal
+    straight = 0.0
+    yaws = [face_yaw + k * np.pi / 2 for k in range(-4, 5)]
+    grasp_pos = top_end - np.array([0, 0, rng.uniform(0.022, 0.03)])
+    yaws.sort(key=lambda y: abs(y - straight))
+    grasp = None
+    for y in yaws:
+        cand = np.concatenate([grasp_pos, down_quat(y)])
+        if ctx.reachable(b, cand) and ctx.reachable(b, _with_z(cand, 0.1)):
+            grasp = cand
+            break
+    if grasp is None:
+        raise TeacherError(f"table_assembly: the top of the leg is out of the {ARM_NAMES[b]} arm's reach")
+    pl = ctx.planner(b)
+    pl.move(_with_z(grasp, rng.uniform(0.08, 0.11)), "switch_arms", mean_speed=0.28, min_time=1.4, blend=(0.02, 0.08),
+            bow=0.05, bow_up=0.1)
+    pl.move(grasp, "switch_arms", mean_speed=0.08, min_time=0.9)
+    pl.grip(0.0, "switch_arms", lead=rng.uniform(0.05, 0.1))
+    yield ctx.motion(b, pl, "grasping the top of the leg")
+    if sim.held_object(b) != ta.LEG_ID:
+        raise TeacherError(f"table_assembly: the {ARM_NAMES[b]} arm missed the top of the leg ({sim.last_grasp_miss[b]})")
+    # A lets go and backs off along its approach, then holds the tabletop down beside the hole
+    tool = ctx.tool(a)
+    back = tool.copy()
+    back[:3] -= quat_to_matrix(tool[3:])[:, 0] * rng.uniform(0.07, 0.09)
+    pl = ctx.planner(a)
+    pl.grip(GRIPPER_OPEN, "switch_arms")
+    pl.move(back, "switch_arms", mean_speed=0.10, min_time=0.8)
+    top = ctx.poses()[ta.TABLETOP_ID]
+    Rt = quat_to_matrix(top[3:])
+    side = 1.0 if a == 0 else -1.0
+    spot = top[:3] + Rt @ np.array([rng.uniform(-0.06, 0.0), side * rng.uniform(0.02, 0.06), ta.TABLETOP_SIZE[2] / 2])
+    # the open hand presses down on the board, the pad tips (2 cm ahead of the tool frame) 3 mm in
+    hold = np.concatenate([spot + [0, 0, 0.02 - 0.003], down_quat(rng.uniform(-0.3, 0.3))])
+    pl.move(_with_z(hold, 0.08), "hold_tabletop", mean_speed=0.25, min_time=1.2, blend=(0.02, 0.1), bow_up=0.1)
+    pl.move(hold, "hold_tabletop", mean_speed=0.06, min_time=0.8)
+    yield ctx.motion(a, pl, "holding the tabletop")
+
+
+def _screw_in(ctx, b) -> Iterator[ArmMotion]:
+    sim, rng = ctx.sim, ctx.rng
+    screw = sim.table_assembly.screw
+    half = rng.uniform(1.0, 1.4) / ctx.speed
+    for _ in range(int(2 * ta.TURNS_TO_TIGHT) + 6):
+        if screw.state.tight:
+            return
+        if not screw.state.engaged:
+            raise TeacherError("table_assembly: the screw came out of the hole while turning")
+        q = ctx.q(b)
+        pose = _with_z(ctx.kin.fk(b, q), -ta.PITCH / 2)
+        res = ctx.kin.ik(b, pose, q, pos_tol=0.001, rot_tol_deg=0.5, restarts=0)
+        if not res.ok:
+            raise TeacherError("table_assembly: the screwing hand cannot follow the thread down")
+        q1 = res.q.copy()
+        q1[6] += HALF_TURN          # wrist roll about the tool's x (pointing down): clockwise seen from above
+        yield ctx.joint_motion(b, q1, half, 0.0, "screw")
+    if not screw.state.tight:
+        raise TeacherError(f"table_assembly: the leg is not tight after {screw.state.turns:.1f} turns")
+
+
+def _release(ctx, a, b) -> Iterator[ArmMotion]:
+    from .sim import HOME_LEFT, MIRROR
+    pl = ctx.planner(b)
+    pl.grip(GRIPPER_OPEN, "release")
+    pl.move(_with_z(ctx.tool(b), ctx.rng.uniform(0.08, 0.12)), "release", mean_speed=0.12, min_time=0.9)
+    yield ctx.motion(b, pl, "letting go of the leg")
+    pl = ctx.planner(a)
+    pl.grip(GRIPPER_OPEN, "release")
+    pl.move(_with_z(ctx.tool(a), ctx.rng.uniform(0.08, 0.12)), "release", mean_speed=0.12, min_time=0.9)
+    yield ctx.motion(a, pl, "letting go of the tabletop")
+    for arm in (b, a):
+        home = (HOME_LEFT if arm == 0 else HOME_LEFT * MIRROR).copy()
+        q = ctx.q(arm)
+        for j in (4, 6):          # continuous rolls: home is any multiple of 2 pi away (no unwinding)
+            home[j] += 2 * np.pi * np.round((q[j] - home[j]) / (2 * np.pi))
+        dist = float(np.max(np.abs(home - ctx.q(arm))))
+        yield ctx.joint_motion(arm, home, max(1.5, dist / 1.2) * ctx.rng.uniform(0.9, 1.1) / ctx.speed,
+                               GRIPPER_OPEN, "return_home")
+
+
+def table_assembly_motions(sim, rng, variant: str = "", speed: float = 1.0, from_current_state: bool = False,
+                           kinematics: Pr2Kinematics | None = None) -> Iterator[ArmMotion]:
+    """The demonstration (module doc) as motions planned one at a time from ``sim``'s state."""
+    if variant not in VARIANTS:
+        raise TeacherError(f"task 'table_assembly' has no variant {variant!r}; variants: {VARIANTS}")
+    if not (np.isfinite(speed) and speed > 0):
+        raise TeacherError(f"speed must be positive, got {speed}")
+    if getattr(sim, "table_assembly", None) is None:
+        raise TeacherError("table_assembly needs the table_assembly scene (a tabletop and a leg)")
+    ctx = _Ctx(sim, _rng(rng), float(speed), kinematics if kinematics is not None else _default_kinematics())
+    screw = sim.table_assembly.screw
+    held = {a: sim.held_object(a) for a in (0, 1)}
+    leg = ctx.poses()[ta.LEG_ID]
+    arm_a = next((a for a in (0, 1) if held[a] == ta.LEG_ID), 0 if leg[1] >= -0.05 else 1)
+    arm_b = 1 - arm_a
+    if screw.state.engaged and from_current_state:
+        raise TeacherError("table_assembly: carrying on once the screw is in the hole is not scripted")
+    yield from _pick_up(ctx, arm_a, variant == "nominal_grasp", from_current_state)
+    if variant == "nominal_grasp":
+        pl = ctx.planner(arm_a)
+        pl.move(_with_z(ctx.tool(arm_a), ctx.rng.uniform(0.08, 0.12)), "lift_leg", mean_speed=0.12, min_time=0.9)
+        yield ctx.motion(arm_a, pl, "lifting")
+        return
+    yield from _insert(ctx, arm_a)
+    yield from _switch_arms(ctx, arm_a, arm_b)
+    yield from _screw_in(ctx, arm_b)
+    yield from _release(ctx, arm_a, arm_b)
+
+
+def run_in_sim(sim, motions: Iterator[ArmMotion], settle: float = 1.0) -> list[ArmMotion]:
+    """Execute a closed-loop teacher's motions in-process (each planned after the previous ended);
+    then let the scene settle for ``settle`` s. Returns the motions executed."""
+    done = []
+    for m in motions:
+        sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper)
+        done.append(m)
+    sim.step(int(round(settle / sim.dt)))
+    return done
