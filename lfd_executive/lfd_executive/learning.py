@@ -151,18 +151,39 @@ def write_model(model: TaskModel, model_dir: str | pathlib.Path, overwrite: bool
 
     report = progress or (lambda p: None)
     report(LearningProgress("write", 0.95, f"writing the model to {model_dir}"))
-    root = pathlib.Path(model_dir)
-    if (root / "model.json").exists() and not overwrite:
-        raise DataError(f"{root} already holds a model; choose another directory or allow overwriting")
-    root.mkdir(parents=True, exist_ok=True)
+    root = check_model_dir(model_dir, overwrite)
+    root.parent.mkdir(parents=True, exist_ok=True)
     by_id = {d.demo_id: d for d in model.demonstrations}
     seg = model.segmentation
-    plot_segmentation([(f"{d.demo_id} ({ARM_NAMES[d.arm]})", by_id[d.demo_id].arm_state(d.arm), d.labels) for d in seg.demos],
-                      str(root / "segmentation.png"),
-                      title=f"BP-AR-HMM segmentation (seed {seg.seed}, {seg.num_motion_categories} motion categories)")
-    model.fsa_basic.render(str(root / "fsa_basic.png"))
-    model.fsa_split.render(str(root / "fsa.png"))
-    model.pictures = {"segmentation": "segmentation.png", "fsa_basic": "fsa_basic.png", "fsa": "fsa.png"}
-    model.save(root, overwrite=True)
+    # Written aside and swapped in only when complete: a failure leaves an old model as it was.
+    with directory_aside(root) as staged:
+        plot_segmentation([(f"{d.demo_id} ({ARM_NAMES[d.arm]})", by_id[d.demo_id].arm_state(d.arm), d.labels) for d in seg.demos],
+                          str(staged / "segmentation.png"),
+                          title=f"BP-AR-HMM segmentation (seed {seg.seed}, {seg.num_motion_categories} motion categories)")
+        model.fsa_basic.render(str(staged / "fsa_basic.png"))
+        model.fsa_split.render(str(staged / "fsa.png"))
+        model.pictures = {"segmentation": "segmentation.png", "fsa_basic": "fsa_basic.png", "fsa": "fsa.png"}
+        model.save(staged, overwrite=True, atomic=False)
     report(LearningProgress("done", 1.0, f"model written to {root}"))
+    return root
+
+
+def check_model_dir(model_dir: str | pathlib.Path, overwrite: bool = False) -> pathlib.Path:
+    """Check, before learning, that a model can be written to ``model_dir``.
+
+    A missing folder (its nearest existing parent writable) or an empty one is fine; an existing
+    model is refused unless ``overwrite``; a non-empty folder that holds no model is always
+    refused (replacing it would delete files that are not lfd's). Raises :class:`DataError`.
+    """
+    from lfd_data.atomic import check_output_dir
+
+    root = pathlib.Path(model_dir)
+    if str(model_dir).strip() == "":
+        raise DataError("no model folder given")
+    check_output_dir(root, overwrite=True, what="model folder")
+    if root.is_dir() and any(root.iterdir()):
+        if not (root / "model.json").is_file():
+            raise DataError(f"{root} is not empty and holds no model; choose an empty or new folder")
+        if not overwrite:
+            raise DataError(f"{root} already holds a model; choose another folder or allow overwriting (--overwrite)")
     return root

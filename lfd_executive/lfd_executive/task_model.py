@@ -56,10 +56,22 @@ class TaskModel:
         return list(self.demonstrations[0].object_ids) if self.demonstrations else []
 
     # -- files ------------------------------------------------------------------------------
-    def save(self, model_dir: str | pathlib.Path, overwrite: bool = False) -> pathlib.Path:
+    def save(self, model_dir: str | pathlib.Path, overwrite: bool = False, atomic: bool = True) -> pathlib.Path:
+        """Write the model folder; with ``atomic`` it is built aside and swapped in when complete
+        (lfd_data.atomic.directory_aside), so a failure leaves an old model as it was."""
         root = pathlib.Path(model_dir)
         if (root / "model.json").exists() and not overwrite:
             raise DataError(f"{root} already holds a model; choose another directory or allow overwriting")
+        if atomic:
+            from lfd_data.atomic import directory_aside
+
+            if root.is_dir() and any(root.iterdir()) and not (root / "model.json").exists():
+                raise DataError(f"{root} is not empty and holds no model; choose an empty or new folder")
+
+            root.parent.mkdir(parents=True, exist_ok=True)
+            with directory_aside(root) as staged:
+                self.save(staged, overwrite=True, atomic=False)
+            return root
         root.mkdir(parents=True, exist_ok=True)
         demo_dir = root / "demonstrations"
         demo_dir.mkdir(exist_ok=True)
@@ -124,7 +136,9 @@ class TaskModel:
 
 
 def _write_json(path: pathlib.Path, data: Any) -> None:
-    path.write_text(json.dumps(data, indent=1))
+    from lfd_data.atomic import write_json
+
+    write_json(path, data, indent=1)
 
 
 def _read_json(path: pathlib.Path, what: str) -> Any:

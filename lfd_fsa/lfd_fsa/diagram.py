@@ -71,14 +71,17 @@ def render_fsa(fsa: "Fsa", path, title: str | None = None, use_graphviz: bool | 
         raise DataError(f"cannot write {path}: folder {path.parent} does not exist")
     dot_path = path.with_suffix(".dot")
     dot_text = fsa_to_dot(fsa)
-    dot_path.write_text(dot_text)
+    from lfd_data.atomic import write_text, write_with
+
+    write_text(dot_path, dot_text)  # atomic (lfd_data.atomic)
     dot_exe = shutil.which("dot")
     if use_graphviz is None:
         use_graphviz = dot_exe is not None
     if use_graphviz:
         if dot_exe is None:
             raise DataError("Graphviz 'dot' is not on PATH")
-        subprocess.run([dot_exe, f"-T{fmt}", "-o", str(path), str(dot_path)], check=True, capture_output=True, timeout=60)
+        write_with(path, lambda tmp: subprocess.run([dot_exe, f"-T{fmt}", "-o", str(tmp), str(dot_path)], check=True,
+                                                    capture_output=True, timeout=60))
         return "graphviz"
     draw_matplotlib(fsa, path, title=title)
     return "matplotlib"
@@ -259,5 +262,9 @@ def draw_matplotlib(fsa: "Fsa", path, title: str | None = None) -> None:
     heading = title or f"{fsa.task_name}: {'after' if fsa.is_split else 'before'} semantic splitting"
     ax.set_title(heading, fontsize=12)
     fig.tight_layout()
-    fig.savefig(os.fspath(path), dpi=110)
-    plt.close(fig)
+    from lfd_data.atomic import write_with
+
+    try:
+        write_with(path, lambda tmp: fig.savefig(os.fspath(tmp), dpi=110))  # atomic (lfd_data.atomic)
+    finally:
+        plt.close(fig)

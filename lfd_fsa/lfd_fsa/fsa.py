@@ -358,12 +358,9 @@ class Fsa:
 
     def save(self, path) -> None:
         """Write the versioned JSON file (format "lfd.fsa", version 1)."""
-        text = self.to_json()
-        try:
-            with open(path, "w") as f:
-                f.write(text)
-        except OSError as exc:
-            raise DataError(f"cannot write FSA file {path}: {exc}") from exc
+        from lfd_data.atomic import write_text
+
+        write_text(path, self.to_json())  # atomic: a failure leaves an old file intact (DataError)
 
     @classmethod
     def load(cls, path) -> "Fsa":

@@ -428,8 +428,10 @@ class Segmentation:
             raise DataError(f"segmentation file is not valid JSON: {exc}") from exc
 
     def save(self, path: str) -> None:
-        with open(path, "w") as f:
-            f.write(self.to_json())
+        """Write the JSON file atomically (lfd_data.atomic: a failure leaves an old file intact)."""
+        from lfd_data.atomic import write_text
+
+        write_text(path, self.to_json())
 
     @classmethod
     def load(cls, path: str) -> "Segmentation":

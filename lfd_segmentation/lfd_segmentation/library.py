@@ -120,8 +120,9 @@ class SkillLibrary:
                 "arms": {ARM_NAMES[a]: e.to_dict() for a, e in sorted(self.arms.items())}}
 
     def save(self, path: str) -> None:
-        with open(path, "w") as f:
-            json.dump(self.to_dict(), f, indent=1)
+        from lfd_data.atomic import write_json
+
+        write_json(path, self.to_dict(), indent=1)  # atomic (lfd_data.atomic)
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "skill library") -> "SkillLibrary":

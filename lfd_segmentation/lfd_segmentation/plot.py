@@ -53,5 +53,9 @@ def plot_segmentation(items: list[tuple[str, np.ndarray, np.ndarray]], path: str
             ax.legend(fontsize=6, ncol=2, loc="best")
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    from lfd_data.atomic import write_with
+
+    try:
+        write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight"))  # atomic (lfd_data.atomic)
+    finally:
+        plt.close(fig)
