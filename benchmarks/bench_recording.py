@@ -2,8 +2,9 @@
 
 - build_demonstration: a 60 s PR2 recording at 50 Hz joint states -> 10 Hz demonstration (FK of
   both arms with Pinocchio, smoothing, object poses);
-- crash-safe JournalBagWriter vs the plain BagWriter: messages per second for raw /joint_states,
-  and the cost of finalize_bag (indexing + zstd);
+- the recorder's JournalBagWriter (zstd chunks of at most CHUNK_SECONDS, each fsync-ed as it
+  closes) vs the plain BagWriter (same layout, uncompressed, synced once): messages per second for
+  raw /joint_states, and the cost of closing (summary + indexes) with the demonstration;
 - bag sizes per second of recording.
 
     tools/with-overlay python benchmarks/bench_recording.py
@@ -64,11 +65,11 @@ def main() -> None:
         fin = time.perf_counter() - t
         size_final = j.mcap_path.stat().st_size
         size_plain = (tmp / "plain" / "plain.mcap").stat().st_size
-        print(f"BagWriter (plain, unreadable until closed): {n / plain:,.0f} joint states/s")
-        print(f"JournalBagWriter (readable after every message): {n / journal:,.0f} joint states/s "
-              f"({journal / plain:.2f}x the plain writer's time; 50 Hz needs 50/s)")
-        print(f"finalize (index + zstd) incl. the demonstration: {fin * 1e3:.0f} ms; "
-              f"journal {size_journal / 1024:.0f} KiB -> final {size_final / 1024:.0f} KiB "
+        print(f"BagWriter (plain, uncompressed, synced when closed): {n / plain:,.0f} joint states/s")
+        print(f"JournalBagWriter (on disk at most {bags.CHUNK_SECONDS:g} s late, {j.chunks_flushed} chunks): "
+              f"{n / journal:,.0f} joint states/s ({journal / plain:.2f}x the plain writer's time; 50 Hz needs 50/s)")
+        print(f"close (summary + indexes) incl. the demonstration: {fin * 1e3:.0f} ms; "
+              f"recording {size_journal / 1024:.0f} KiB -> final {size_final / 1024:.0f} KiB "
               f"(plain uncompressed {size_plain / 1024:.0f} KiB) for 60 s of 50 Hz joint states + the 10 Hz demonstration")
 
 

@@ -1,24 +1,20 @@
 """Demonstrations <-> rosbag2 bags in MCAP storage (a folder with ``metadata.yaml`` and ``.mcap``).
 
-Bags are written and read with the ``rosbags`` library (one serializer for both directions), so
-they are readable by ``rosbags``, by ``mcap`` + ``mcap-ros2-support`` and by a real
+Messages are (de)serialised with ``rosbags``' typestore (one serializer for both directions);
+bags are readable by ``rosbags``, by ``mcap`` + ``mcap-ros2-support`` and by a real
 ``ros2 bag info/play``. A bag holds the processed demonstration on :data:`DEMONSTRATION_TOPIC`
 (``lfd_msgs/msg/Demonstration``) and, optionally, the raw topics it was made from.
 
-Two writers:
-
-- :class:`BagWriter`: a plain bag written in one go (indexed, chunked MCAP; optional zstd chunk
-  compression). Nothing is readable until it is closed.
-- :class:`JournalBagWriter`: the crash-safe writer of the demo recorder. Every record is appended
-  to the ``.mcap`` together with a fresh ``DataEnd + Footer + magic`` tail in ONE ``pwrite`` at
-  the end of the data section, so the file on disk is a complete, valid (unindexed) MCAP after
-  every message: a SIGKILL of the writer leaves the bag readable by rosbags, ``mcap`` and
-  ``ros2 bag``. ``metadata.yaml`` is written at open, rewritten atomically whenever a topic is
-  added and at least every ``refresh_s`` seconds, and carries ``custom_data`` (``lfd.state`` =
-  ``recording`` until closed, plus what the writer was told, e.g. the recording parameters). On
-  :meth:`JournalBagWriter.close` the journal is :func:`finalize_bag`-ed in place into an indexed,
-  zstd-compressed bag. :func:`rebuild_metadata` (``lfd bag repair``) recomputes ``metadata.yaml``
-  from the ``.mcap`` and recovers the longest readable prefix of a damaged file.
+Bags are written with the ``mcap`` library (:class:`JournalBagWriter`, :class:`BagWriter`) in
+the layout of ``ros2 bag record`` with MCAP storage: chunks of at most :data:`CHUNK_SECONDS` of
+recording (zstd-compressed for recordings), each flushed to disk as it closes, then the summary
+(chunk and message indexes, statistics) and footer at close. So a crash, a power loss or a cut
+file loses at most about one second of recording: :func:`scan_mcap` reads a cut or unfinished file
+record by record with mcap's stream reader, :func:`iter_messages` falls back to it for a bag whose
+recording never closed, and :func:`rebuild_metadata` + :func:`finalize_bag` (``lfd bag repair``)
+make it a complete bag again. Complete bags are read with ``rosbags``. ``metadata.yaml`` is
+written atomically (:mod:`lfd_data.atomic`) and carries ``custom_data``: ``lfd.state`` =
+``recording`` until a recording is closed.
 
 Live rclpy messages are converted to rosbags' message classes field by field
 (:func:`rclpy_to_rosbags`), never via rclpy's serializer (whose CDR padding rosbags rejects).
@@ -30,13 +26,12 @@ import importlib
 import os
 import pathlib
 import shutil
-import struct
 import time
 from typing import Any, Iterable, Iterator
 
 import numpy as np
 import yaml
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from lfd_data.model import DataError, Demonstration
@@ -134,88 +129,9 @@ def rosbags_to_rclpy(obj: Any) -> Any:
 
 
 # -- writing ----------------------------------------------------------------------------------
-class BagWriter:
-    """Write a new rosbag2 MCAP bag; refuses to touch an existing path.
-
-    >>> with BagWriter(path) as bag:
-    ...     bag.write("/joint_states", joint_state_msg, t_ns)
-    ...     bag.write_demonstration(demo)
-    """
-
-    def __init__(self, path: str | os.PathLike, compress: bool = False,
-                 custom_data: dict[str, str] | None = None) -> None:
-        self.path = pathlib.Path(path)
-        if self.path.exists():
-            raise DataError(f"bag {self.path} exists already; lfd never overwrites recorded data")
-        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-        if compress:  # zstd inside the MCAP chunks (what ros2 bag calls storage-level compression)
-            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        for k, v in (custom_data or {}).items():
-            self._writer.set_custom_data(str(k), str(v))
-        self._connections: dict[tuple[str, str], Any] = {}
-
-    def __enter__(self) -> "BagWriter":
-        self._writer.open()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def open(self) -> "BagWriter":
-        return self.__enter__()
-
-    def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
-
-    def _connection(self, topic: str, msgtype: str):
-        key = (topic, msgtype)
-        if key not in self._connections:
-            self._connections[key] = self._writer.add_connection(topic, msgtype, typestore=typestore())
-        return self._connections[key]
-
-    def write(self, topic: str, msg: Any, timestamp_ns: int) -> None:
-        """Write one message (an rclpy message or a rosbags message object)."""
-        obj = msg if hasattr(msg, "__msgtype__") else rclpy_to_rosbags(msg)
-        conn = self._connection(topic, obj.__msgtype__)
-        self._writer.write(conn, int(timestamp_ns), typestore().serialize_cdr(obj, obj.__msgtype__))
-
-    def write_demonstration(self, demo: Demonstration, timestamp_ns: int | None = None) -> None:
-        from lfd_data.conversions import demonstration_to_msg
-
-        demo.validate()
-        stamp = demo.start_ns + int(round(demo.times[-1] * 1e9)) if timestamp_ns is None else timestamp_ns
-        self.write(DEMONSTRATION_TOPIC, demonstration_to_msg(demo), stamp)
-
-
-def write_demonstration_bag(path: str | os.PathLike, demo: Demonstration,
-                            raw: Iterable[tuple[str, Any, int]] = ()) -> pathlib.Path:
-    """Write ``demo`` (and raw ``(topic, msg, t_ns)`` messages) to a new bag at ``path``."""
-    with BagWriter(path) as bag:
-        for topic, msg, t_ns in raw:
-            bag.write(topic, msg, t_ns)
-        bag.write_demonstration(demo)
-    return pathlib.Path(path)
-
-
-# -- crash-safe writing -----------------------------------------------------------------------
+CHUNK_SECONDS = 1.0          # a chunk spans at most this much recording time and is on disk at most this late
+CHUNK_BYTES = 256 * 1024     # and holds at most about this many (uncompressed) bytes
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
-_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_DATA_END = 0x01, 0x02, 0x03, 0x04, 0x05, 0x0F
-
-
-def _mcap_str(s: str) -> bytes:
-    b = s.encode()
-    return struct.pack("<I", len(b)) + b
-
-
-def _mcap_record(op: int, body: bytes) -> bytes:
-    return struct.pack("<BQ", op, len(body)) + body
-
-
-# DataEnd (crc 0 = not computed) + Footer (no summary: readers scan the data section) + magic.
-_MCAP_TAIL = (_mcap_record(_OP_DATA_END, struct.pack("<I", 0))
-              + _mcap_record(_OP_FOOTER, struct.pack("<QQI", 0, 0, 0)) + _MCAP_MAGIC)
 
 
 def _metadata_dict(topics: list[dict], counts: list[int], start_ns: int, end_ns: int,
@@ -245,42 +161,59 @@ def _metadata_dict(topics: list[dict], counts: list[int], start_ns: int, end_ns:
 
 
 def _write_yaml_atomically(path: pathlib.Path, data: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        yaml.safe_dump(data, f, default_flow_style=False, sort_keys=False)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    from lfd_data.atomic import write_text
+
+    write_text(path, yaml.safe_dump(data, default_flow_style=False, sort_keys=False))
 
 
 class JournalBagWriter:
-    """A rosbag2 MCAP bag that is readable on disk after every message (crash-safe recording).
+    """A rosbag2 bag (``metadata.yaml`` + one ``.mcap``) written with the ``mcap`` library so that a
+    crash or a cut loses at most about :data:`CHUNK_SECONDS` of recording.
 
-    Same calls as :class:`BagWriter` (``open``/``write``/``write_demonstration``/``close``, and
-    a context manager). Timestamps must not decrease (an unindexed MCAP is read in file order);
-    a decreasing one raises :class:`DataError`. ``custom_data`` goes to ``metadata.yaml``
-    (strings), with ``lfd.state`` = ``recording`` until :meth:`close`. ``close(finalize=True)``
-    turns the journal into an indexed, zstd-compressed bag in place (:func:`finalize_bag`).
+    The ``.mcap`` is chunked (zstd per chunk with ``compress``): a chunk is closed, written,
+    flushed and (``durable``) ``fsync``-ed as soon as it spans ``chunk_s`` seconds of message time,
+    ``chunk_s`` seconds of wall time have passed since the last flush, or it holds ``chunk_bytes``.
+    So at any moment the file on disk is the MCAP header plus complete chunks up to at most
+    ``chunk_s`` ago: after a SIGKILL or a power loss :func:`scan_mcap` (mcap's stream reader,
+    record by record) reads every complete chunk, :func:`iter_messages` falls back to it, and
+    ``lfd bag repair`` (:func:`rebuild_metadata` + :func:`finalize_bag`) makes it a complete bag
+    again. :meth:`close` writes the summary (schemas, channels, statistics, chunk and message
+    indexes) and the footer: the same layout ``ros2 bag record`` writes with MCAP storage, read by
+    rosbags, ``mcap`` + ``mcap-ros2-support`` and ``ros2 bag``.
+
+    ``metadata.yaml`` is written atomically at open, whenever a topic is added, at least every
+    ``refresh_s`` seconds and at close; it carries ``custom_data`` (``lfd.state`` = ``recording``
+    until closed, plus what the writer was told). Timestamps must not decrease (a cut file is read
+    in file order); a decreasing one raises :class:`DataError`.
     """
 
     def __init__(self, path: str | os.PathLike, custom_data: dict[str, str] | None = None,
-                 refresh_s: float = 1.0) -> None:
+                 refresh_s: float = 1.0, compress: bool = True, chunk_s: float = CHUNK_SECONDS,
+                 chunk_bytes: int = CHUNK_BYTES, durable: bool = True, journal: bool = True) -> None:
         self.path = pathlib.Path(path)
         if self.path.exists():
             raise DataError(f"bag {self.path} exists already; lfd never overwrites recorded data")
         self.custom = {str(k): str(v) for k, v in (custom_data or {}).items()}
-        self.custom[STATE_KEY] = STATE_RECORDING
+        self.journal = bool(journal)
+        if self.journal:
+            self.custom[STATE_KEY] = STATE_RECORDING
         self.refresh_s = float(refresh_s)
-        self._fd: int | None = None
-        self._end = 0
+        self.compress = bool(compress)
+        self.chunk_s, self.chunk_bytes, self.durable = float(chunk_s), int(chunk_bytes), bool(durable)
+        self._fh = None
+        self._mcap = None
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
+        self._position: dict[tuple[str, str], int] = {}   # (topic, type) -> index in _topics/_counts
         self._topics: list[dict] = []
         self._counts: list[int] = []
         self._start_ns = 2**63 - 1
         self._last_ns = 0
+        self._chunk_first_ns: int | None = None   # message time of the first message not yet on disk
+        self._last_flush = 0.0
         self._last_refresh = 0.0
         self.message_count = 0
+        self.chunks_flushed = 0
 
     @property
     def mcap_path(self) -> pathlib.Path:
@@ -294,44 +227,73 @@ class JournalBagWriter:
         self.close()
 
     def open(self) -> "JournalBagWriter":
+        from mcap.writer import CompressionType, Writer
+
         try:
             self.path.mkdir(parents=True, exist_ok=False)
         except FileExistsError:
             raise DataError(f"bag {self.path} exists already; lfd never overwrites recorded data") from None
         except OSError as exc:
-            raise DataError(f"cannot create bag folder {self.path}: {exc}") from exc
-        self._fd = os.open(self.mcap_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        header = _MCAP_MAGIC + _mcap_record(_OP_HEADER, _mcap_str("ros2") + _mcap_str("lfd_data.bags.JournalBagWriter"))
-        os.pwrite(self._fd, header + _MCAP_TAIL, 0)
-        self._end = len(header)
-        os.fsync(self._fd)
-        self.refresh_metadata()
+            raise DataError(f"cannot create bag folder {self.path}: {exc.strerror or exc}") from exc
+        try:
+            self._fh = open(self.mcap_path, "xb")
+            self._mcap = Writer(self._fh, chunk_size=self.chunk_bytes,
+                                compression=CompressionType.ZSTD if self.compress else CompressionType.NONE)
+            self._mcap.start(profile="ros2", library="lfd_data.bags (mcap)")
+            self._sync()
+        except OSError as exc:
+            raise DataError(f"cannot write bag {self.path}: {exc.strerror or exc}") from exc
+        self._last_flush = time.monotonic()
+        if self.journal:
+            self.refresh_metadata()
         return self
 
-    def close(self, finalize: bool = True, compress: bool = True, mark_complete: bool = True) -> pathlib.Path:
-        """Mark the bag complete; with ``finalize`` rewrite it indexed (and zstd-compressed).
+    def _sync(self) -> None:
+        self._fh.flush()
+        if self.durable:
+            os.fsync(self._fh.fileno())
 
-        ``mark_complete=False`` only flushes and closes the file, leaving ``lfd.state`` at
-        ``recording`` (for a recording cut short: ``lfd bag repair`` completes it).
+    def flush(self) -> None:
+        """Close the chunk in progress and put everything written so far on disk."""
+        if self._mcap is None:
+            return
+        try:
+            if self._chunk_first_ns is not None:
+                self._mcap.flush()   # mcap: finishes the chunk in progress (with its message indexes)
+                self.chunks_flushed += 1
+            self._sync()
+        except OSError as exc:
+            raise DataError(f"cannot write bag {self.path}: {exc.strerror or exc}") from exc
+        self._chunk_first_ns = None
+        self._last_flush = time.monotonic()
+
+    def close(self, finalize: bool = True, compress: bool = True, mark_complete: bool = True) -> pathlib.Path:
+        """Write the summary and footer (an indexed, complete bag) and mark it complete.
+
+        ``mark_complete=False`` (or ``finalize=False``) only flushes the last chunk and closes the
+        file, leaving ``lfd.state`` at ``recording`` (a recording cut short: ``lfd bag repair``
+        completes it). ``compress`` is kept for callers of the earlier journal; the chunks were
+        compressed (or not) as they were written.
         """
-        if self._fd is None:
+        if self._mcap is None:
             return self.path
-        if mark_complete:
+        try:
+            if finalize and mark_complete:
+                self._mcap.add_metadata("rosbag2", {"serialized_metadata": ""})
+                self._mcap.finish()
+                self._chunk_first_ns = None
+                self._sync()
+            else:
+                self.flush()
+        finally:
+            fh, self._fh, self._mcap = self._fh, None, None
+            fh.close()
+        if finalize and mark_complete and self.journal:
             self.custom[STATE_KEY] = STATE_COMPLETE
-        os.fsync(self._fd)
-        os.close(self._fd)
-        self._fd = None
         self.refresh_metadata()
-        if finalize and mark_complete:
-            finalize_bag(self.path, compress=compress)
         return self.path
 
     # -- writing ----------------------------------------------------------------------------
-    def _append(self, record: bytes) -> None:
-        # One pwrite of record + tail over the old tail: the file is a valid MCAP before and after.
-        os.pwrite(self._fd, record + _MCAP_TAIL, self._end)
-        self._end += len(record)
-
     def _channel(self, topic: str, msgtype: str) -> int:
         key = (topic, msgtype)
         if key in self._channels:
@@ -339,38 +301,52 @@ class JournalBagWriter:
         store = typestore()
         if msgtype not in self._schemas:
             msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
-            sid = len(self._schemas) + 1
-            self._append(_mcap_record(_OP_SCHEMA, struct.pack("<H", sid) + _mcap_str(msgtype) + _mcap_str("ros2msg") + _mcap_str(msgdef)))
-            self._schemas[msgtype] = sid
-        cid = len(self._channels) + 1
-        meta = _mcap_str("offered_qos_profiles") + _mcap_str("[]")
-        body = (struct.pack("<HH", cid, self._schemas[msgtype]) + _mcap_str(topic) + _mcap_str("cdr")
-                + struct.pack("<I", len(meta)) + meta)
-        self._append(_mcap_record(_OP_CHANNEL, body))
+            self._schemas[msgtype] = self._mcap.register_schema(msgtype, "ros2msg", msgdef.encode())
+        type_hash = store.hash_rihs01(msgtype)
+        cid = self._mcap.register_channel(topic, "cdr", self._schemas[msgtype],
+                                          metadata={"offered_qos_profiles": "", "topic_type_hash": type_hash})
         self._channels[key] = cid
-        self._topics.append({"name": topic, "type": msgtype, "hash": store.hash_rihs01(msgtype)})
+        self._position[key] = len(self._topics)
+        self._topics.append({"name": topic, "type": msgtype, "hash": type_hash})
         self._counts.append(0)
-        self.refresh_metadata()  # a reader only sees topics listed in metadata.yaml
+        if self.journal:
+            self.refresh_metadata()  # a reader of metadata.yaml sees the topic at once
         return cid
 
-    def write(self, topic: str, msg: Any, timestamp_ns: int) -> None:
-        """Append one message (rclpy or rosbags object); on disk and readable when this returns."""
-        if self._fd is None:
+    def write_raw(self, topic: str, msgtype: str, data: bytes, timestamp_ns: int) -> None:
+        """Append one CDR-serialised message of type ``msgtype`` (as stored in a bag)."""
+        if self._mcap is None:
             raise DataError(f"bag {self.path} is not open for writing")
         t = int(timestamp_ns)
         if t < self._last_ns:
             raise DataError(f"bag {self.path}: timestamp {t} on {topic} is before the previous one ({self._last_ns})")
-        obj = msg if hasattr(msg, "__msgtype__") else rclpy_to_rosbags(msg)
-        cid = self._channel(topic, obj.__msgtype__)
-        data = typestore().serialize_cdr(obj, obj.__msgtype__)
-        seq = self._counts[cid - 1]
-        self._append(_mcap_record(_OP_MESSAGE, struct.pack("<HIQQ", cid, seq & 0xFFFFFFFF, t, t) + bytes(data)))
-        self._counts[cid - 1] += 1
+        if t < 0 or t >= 2**63:
+            raise DataError(f"bag {self.path}: timestamp {t} on {topic} is out of range")
+        try:
+            cid = self._channel(topic, msgtype)
+            if self._chunk_first_ns is not None and t - self._chunk_first_ns >= self.chunk_s * 1e9:
+                self.flush()   # this message would make the chunk span more than chunk_s
+            pos = self._position[(topic, msgtype)]
+            self._mcap.add_message(cid, log_time=t, data=bytes(data), publish_time=t,
+                                   sequence=self._counts[pos] & 0xFFFFFFFF)
+        except OSError as exc:
+            raise DataError(f"cannot write bag {self.path}: {exc.strerror or exc}") from exc
+        self._counts[pos] += 1
         self.message_count += 1
         self._start_ns = min(self._start_ns, t)
         self._last_ns = t
-        if time.monotonic() - self._last_refresh >= self.refresh_s:
+        if self._chunk_first_ns is None:
+            self._chunk_first_ns = t
+        now = time.monotonic()
+        if now - self._last_flush >= self.chunk_s:
+            self.flush()
+        if self.journal and now - self._last_refresh >= self.refresh_s:
             self.refresh_metadata()
+
+    def write(self, topic: str, msg: Any, timestamp_ns: int) -> None:
+        """Append one message (rclpy or rosbags object)."""
+        obj = msg if hasattr(msg, "__msgtype__") else rclpy_to_rosbags(msg)
+        self.write_raw(topic, obj.__msgtype__, typestore().serialize_cdr(obj, obj.__msgtype__), timestamp_ns)
 
     def write_demonstration(self, demo: Demonstration, timestamp_ns: int | None = None) -> None:
         from lfd_data.conversions import demonstration_to_msg
@@ -381,17 +357,45 @@ class JournalBagWriter:
 
     def set_custom(self, key: str, value: str) -> None:
         self.custom[str(key)] = str(value)
-        if self._fd is not None:
+        if self._mcap is not None and self.journal:
             self.refresh_metadata()
 
     def refresh_metadata(self) -> None:
-        """Rewrite metadata.yaml atomically (and flush the .mcap to disk)."""
-        if self._fd is not None:
-            os.fsync(self._fd)
+        """Rewrite metadata.yaml atomically (what is in it counts every message written so far)."""
         _write_yaml_atomically(self.path / "metadata.yaml",
                                _metadata_dict(self._topics, self._counts, self._start_ns, self._last_ns,
                                               self.mcap_path.name, self.custom))
         self._last_refresh = time.monotonic()
+
+
+class BagWriter(JournalBagWriter):
+    """Write a new bag in one go (same file layout as :class:`JournalBagWriter`: chunks of at most
+    :data:`CHUNK_SECONDS`, indexed; optional zstd); refuses to touch an existing path. No
+    ``lfd.state`` and no fsync per chunk (the file is synced when closed).
+
+    >>> with BagWriter(path) as bag:
+    ...     bag.write("/joint_states", joint_state_msg, t_ns)
+    ...     bag.write_demonstration(demo)
+    """
+
+    def __init__(self, path: str | os.PathLike, compress: bool = False,
+                 custom_data: dict[str, str] | None = None) -> None:
+        super().__init__(path, custom_data=custom_data, compress=compress, durable=False, journal=False)
+
+    def close(self, finalize: bool = True, compress: bool = True, mark_complete: bool = True) -> pathlib.Path:
+        if self._mcap is not None:
+            self.durable = True   # the closing sync
+        return super().close()
+
+
+def write_demonstration_bag(path: str | os.PathLike, demo: Demonstration,
+                            raw: Iterable[tuple[str, Any, int]] = ()) -> pathlib.Path:
+    """Write ``demo`` (and raw ``(topic, msg, t_ns)`` messages) to a new bag at ``path``."""
+    with BagWriter(path) as bag:
+        for topic, msg, t_ns in raw:
+            bag.write(topic, msg, t_ns)
+        bag.write_demonstration(demo)
+    return pathlib.Path(path)
 
 
 def bag_custom_data(path: str | os.PathLike) -> dict[str, str]:
@@ -412,66 +416,67 @@ def _mcap_files(path: pathlib.Path) -> list[pathlib.Path]:
 
 
 def scan_mcap(file: str | os.PathLike) -> tuple[list[tuple[str, str, int, bytes]], bool]:
-    """Read every message of an MCAP file by scanning its records, tolerating a damaged end.
+    """Read every message of an MCAP file record by record (mcap's stream reader), tolerating a
+    damaged or missing end.
 
     Returns ``([(topic, msgtype, timestamp_ns, cdr_bytes), ...], complete)``: ``complete`` is
-    False when the file ends inside a record or without the closing magic (then the messages
-    are those of the longest readable prefix). Chunked files (compressed or not) are handled.
+    True only when the file ends with a footer and the closing magic. A file cut inside a chunk
+    (or a chunk whose CRC does not match) yields the messages of every chunk before it.
     """
-    from rosbags.rosbag2.storage_mcap import decompress
+    from mcap.records import Channel, Footer, Message, Schema
+    from mcap.stream_reader import StreamReader
 
-    data = pathlib.Path(file).read_bytes()
-    if not data.startswith(_MCAP_MAGIC):
-        raise DataError(f"{file} is not an MCAP file (bad magic)")
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
-    out: list[tuple[str, str, int, bytes]] = []
-    complete = False
-
-    def parse(buf: bytes, pos: int, end: int, top: bool) -> int:
-        nonlocal complete
-        while pos + 9 <= end:
-            op, length = struct.unpack_from("<BQ", buf, pos)
-            body_start, body_end = pos + 9, pos + 9 + length
-            if body_end > end:
-                return pos  # truncated record
-            body = buf[body_start:body_end]
-            if op == _OP_SCHEMA:
-                sid, = struct.unpack_from("<H", body, 0)
-                n, = struct.unpack_from("<I", body, 2)
-                schemas[sid] = body[6:6 + n].decode()
-            elif op == _OP_CHANNEL:
-                cid, sid = struct.unpack_from("<HH", body, 0)
-                n, = struct.unpack_from("<I", body, 4)
-                channels[cid] = (body[8:8 + n].decode(), schemas.get(sid, ""))
-            elif op == _OP_MESSAGE:
-                cid, _seq, log_time, _pub = struct.unpack_from("<HIQQ", body, 0)
-                if cid in channels:
-                    out.append((channels[cid][0], channels[cid][1], log_time, bytes(body[22:])))
-            elif op == 0x06 and top:  # chunk
-                start, endt, usize, crc = struct.unpack_from("<QQQI", body, 0)
-                n, = struct.unpack_from("<I", body, 28)
-                comp = body[32:32 + n].decode()
-                csize, = struct.unpack_from("<Q", body, 32 + n)
-                raw = body[40 + n:40 + n + csize]
-                inner = decompress(raw, comp, usize, crc) if comp else raw
-                parse(inner, 0, len(inner), False)
-            elif op == _OP_FOOTER and top:
-                complete = data.endswith(_MCAP_MAGIC) and body_end + 8 == len(data)
-                return body_end
-            pos = body_end
-        return pos
-
-    parse(data, len(_MCAP_MAGIC), len(data), True)
+    with open(file, "rb") as fh:
+        if fh.read(8) != _MCAP_MAGIC:
+            raise DataError(f"{file} is not an MCAP file (bad magic)")
+        fh.seek(0)
+        schemas: dict[int, str] = {}
+        channels: dict[int, tuple[str, str]] = {}
+        out: list[tuple[str, str, int, bytes]] = []
+        complete = False
+        try:
+            for rec in StreamReader(fh, validate_crcs=True, record_size_limit=2**31).records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
+                elif isinstance(rec, Message) and rec.channel_id in channels:
+                    out.append((channels[rec.channel_id][0], channels[rec.channel_id][1], rec.log_time, bytes(rec.data)))
+                elif isinstance(rec, Footer):
+                    complete = True
+        except Exception:  # noqa: BLE001 - a cut or damaged record ends the readable part
+            complete = False
     return out, complete
+
+
+def _rewrite(src_msgs: list[tuple[str, str, int, bytes]], target: pathlib.Path, custom: dict[str, str],
+             compress: bool, extra: Iterable[tuple[str, Any, int]] = ()) -> pathlib.Path:
+    """Write ``src_msgs`` (+ ``extra`` objects) as a new complete bag folder ``target``."""
+    w = JournalBagWriter(target, custom_data=custom, compress=compress, refresh_s=1e9, durable=False)
+    w.custom = dict(custom)
+    w.open()
+    try:
+        last = 0
+        for topic, msgtype, t, raw in src_msgs:
+            last = max(int(t), last)
+            w.write_raw(topic, msgtype, raw, last)
+        for topic, msg, t in extra:
+            last = max(int(t), last)
+            w.write(topic, msg, last)
+    finally:
+        w.durable = True
+        w.close()
+    w.custom = dict(custom)
+    w.refresh_metadata()
+    return target
 
 
 def rebuild_metadata(path: str | os.PathLike, custom_data: dict[str, str] | None = None) -> dict:
     """Recompute a bag's metadata.yaml from its .mcap (``lfd bag repair``).
 
-    If the .mcap is damaged (cut inside a record, e.g. by a power loss), its longest readable
-    prefix is rewritten as a valid journal MCAP first (the damaged original is kept beside it as
-    ``<name>.mcap.damaged``). Returns a summary dict (topics, counts, complete, recovered).
+    If the .mcap is not complete (cut inside a chunk, or left without its summary by a crash), the
+    messages of its complete chunks are rewritten as a complete bag (the original is kept beside
+    it as ``<name>.mcap.damaged``). Returns a summary dict (topics, counts, complete, recovered).
     """
     p = pathlib.Path(path)
     if not p.is_dir():
@@ -494,16 +499,9 @@ def rebuild_metadata(path: str | os.PathLike, custom_data: dict[str, str] | None
         tmp_dir = p.parent / f".{p.name}.repair-{os.getpid()}"
         if tmp_dir.exists():
             shutil.rmtree(tmp_dir)
-        w = JournalBagWriter(tmp_dir, refresh_s=1e9)
-        w.open()
-        store = typestore()
-        last = 0
-        for topic, msgtype, t, raw in sorted(msgs, key=lambda m: m[2]):
-            w.write(topic, store.deserialize_cdr(raw, msgtype), max(t, last))
-            last = max(t, last)
-        w.close(finalize=False)
+        _rewrite(sorted(msgs, key=lambda m: m[2]), tmp_dir, custom, compress=True)
         os.replace(f, damaged)
-        os.replace(w.mcap_path, f)
+        os.replace(tmp_dir / f"{tmp_dir.name}.mcap", f)
         shutil.rmtree(tmp_dir)
     topics: list[dict] = []
     counts: list[int] = []
@@ -525,12 +523,14 @@ def rebuild_metadata(path: str | os.PathLike, custom_data: dict[str, str] | None
 
 def finalize_bag(path: str | os.PathLike, compress: bool = True,
                  extra: Iterable[tuple[str, Any, int]] = (), custom_data: dict[str, str] | None = None) -> pathlib.Path:
-    """Rewrite a bag in place as an indexed, chunked MCAP (zstd chunks with ``compress``).
+    """Rewrite a complete bag in place in lfd's layout (chunks of at most :data:`CHUNK_SECONDS`,
+    indexed, zstd chunks with ``compress``).
 
-    Messages and ``custom_data`` are kept as they are; ``extra`` ``(topic, msg, t_ns)`` messages
-    (rclpy or rosbags objects) are added and ``custom_data`` entries updated. The new .mcap is built beside the bag and
-    moved over the old one with an atomic rename, then metadata.yaml is replaced atomically, so
-    a crash at any point leaves a readable bag.
+    Every message is kept byte for byte (same topics, types, timestamps and CDR data, in file
+    order); ``extra`` ``(topic, msg, t_ns)`` messages (rclpy or rosbags objects) are appended and
+    ``custom_data`` entries updated. Other files in the bag folder are left alone. The new .mcap
+    is built beside the bag and moved over the old one with an atomic rename, then metadata.yaml
+    is replaced atomically, so a crash at any point leaves a readable bag.
     """
     p = pathlib.Path(path)
     custom = {**bag_custom_data(p), **{str(k): str(v) for k, v in (custom_data or {}).items()}}
@@ -541,29 +541,9 @@ def finalize_bag(path: str | os.PathLike, compress: bool = True,
     tmp_dir = p.parent / f".{p.name}.finalize-{os.getpid()}"
     if tmp_dir.exists():
         shutil.rmtree(tmp_dir)
-    store = typestore()
-    writer = Writer(tmp_dir, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
-    if compress:
-        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-    for k, v in custom.items():
-        writer.set_custom_data(k, v)
-    writer.open()
-    conns: dict[tuple[str, str], Any] = {}
-    for topic, msgtype, t, raw in msgs:
-        if (topic, msgtype) not in conns:
-            conns[(topic, msgtype)] = writer.add_connection(topic, msgtype, typestore=store)
-        writer.write(conns[(topic, msgtype)], t, raw)
-    for topic, msg, t in extra:
-        obj = msg if hasattr(msg, "__msgtype__") else rclpy_to_rosbags(msg)
-        if (topic, obj.__msgtype__) not in conns:
-            conns[(topic, obj.__msgtype__)] = writer.add_connection(topic, obj.__msgtype__, typestore=store)
-        writer.write(conns[(topic, obj.__msgtype__)], int(t), store.serialize_cdr(obj, obj.__msgtype__))
-    writer.close()
+    _rewrite(msgs, tmp_dir, custom, compress=compress, extra=extra)
     target = p / f"{p.name}.mcap"
-    os.replace(tmp_dir / f"{tmp_dir.name}.mcap", target.with_name(target.name + ".tmp"))
-    with open(target.with_name(target.name + ".tmp"), "rb") as fh:
-        os.fsync(fh.fileno())
-    os.replace(target.with_name(target.name + ".tmp"), target)
+    os.replace(tmp_dir / f"{tmp_dir.name}.mcap", target)
     for old in files:
         if old != target:
             old.unlink()
@@ -591,8 +571,44 @@ def _open_reader(path: str | os.PathLike) -> Reader:
     return reader
 
 
+def _unfinished_mcap(path: pathlib.Path) -> pathlib.Path | None:
+    """The .mcap of a bag whose recording never closed (no footer), else None."""
+    try:
+        if bag_custom_data(path).get(STATE_KEY) != STATE_RECORDING:
+            return None
+        files = _mcap_files(path)
+    except DataError:
+        return None
+    if len(files) != 1:
+        return None
+    with open(files[0], "rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        if fh.tell() >= 8:
+            fh.seek(-8, os.SEEK_END)
+            if fh.read(8) == _MCAP_MAGIC and fh.tell() > 16:
+                return None
+    return files[0]
+
+
 def iter_messages(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
-    """Yield ``(topic, timestamp_ns, rosbags message object)`` in time order."""
+    """Yield ``(topic, timestamp_ns, rosbags message object)`` in time order.
+
+    A bag still being recorded, or whose recorder died (``lfd.state: recording`` and no footer
+    yet), is read record by record up to its last complete chunk (:func:`scan_mcap`).
+    """
+    unfinished = _unfinished_mcap(pathlib.Path(path))
+    if unfinished is not None:
+        store = typestore()
+        wanted = set(topics) if topics is not None else None
+        msgs, _ = scan_mcap(unfinished)
+        for topic, msgtype, t_ns, raw in sorted(msgs, key=lambda m: m[2]):
+            if wanted is None or topic in wanted:
+                try:
+                    obj = store.deserialize_cdr(raw, msgtype)
+                except Exception as exc:
+                    raise DataError(f"bag {path}: cannot decode a {msgtype} message on {topic}: {exc}") from exc
+                yield topic, t_ns, obj
+        return
     reader = _open_reader(path)
     try:
         wanted = set(topics) if topics is not None else None

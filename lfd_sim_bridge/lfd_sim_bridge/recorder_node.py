@@ -11,8 +11,9 @@ and ``/lfd/active_arm`` (std_msgs/UInt8). Services:
   ``/joint_states`` message sent after the call (and the latest one sent before it: the
   demonstration's first step), every ``/fiducials`` and ``/lfd/active_arm`` message (plus, first, the latest
   ``/fiducials`` sighting of each object from before the start, which the demonstration uses
-  until the object is seen again): a crash of this process leaves a readable bag that
-  ``lfd bag repair`` completes.
+  until the object is seen again): a crash of this process leaves a readable bag (every chunk
+  but the last, at most ``CHUNK_SECONDS`` = 1 s of recording, is on disk) that ``lfd bag repair``
+  completes.
 - ``/lfd/stop_recording`` (lfd_msgs/srv/StopRecording): takes the messages the robot sent before
   the call that are still queued (until a joint state, and a ``/fiducials`` message, sent later
   arrives, or none sent before the call arrived for 3 s, resp. 1 s), then builds the

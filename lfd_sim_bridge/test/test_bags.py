@@ -1,6 +1,7 @@
-"""Crash-safe bags: a journal bag is readable after every message and after a SIGKILL of its
-writer, ``lfd bag repair`` completes it (re-deriving the demonstration from the raw topics),
-finalised bags are readable by rosbags and by mcap + mcap-ros2-support, nothing is overwritten."""
+"""Crash-safe bags: a bag being recorded is on disk up to its last chunk (at most CHUNK_SECONDS
+late) and readable after a SIGKILL of its writer; a cut bag keeps every chunk before the cut;
+``lfd bag repair`` completes both (re-deriving the demonstration from the raw topics); closed bags
+are readable by rosbags and by mcap + mcap-ros2-support; nothing is overwritten."""
 from __future__ import annotations
 
 import os
@@ -36,29 +37,41 @@ def _mcap_count(file: pathlib.Path) -> int:
         return sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
 
 
-def test_journal_is_readable_after_every_message_and_finalises(tmp_path):
+def _chunk_index(file: pathlib.Path):
+    from mcap.reader import make_reader
+
+    with open(file, "rb") as f:
+        return make_reader(f).get_summary().chunk_indexes
+
+
+def test_recording_is_on_disk_at_most_one_chunk_late_and_closes_indexed(tmp_path):
+    """At every moment the bag being recorded reads back every message but those of the chunk in
+    progress (at most CHUNK_SECONDS of recording); closed, it is indexed and read everywhere."""
     from rosbags.rosbag2 import Reader
 
     path = tmp_path / "j"
     w = bags.JournalBagWriter(path, custom_data={"lfd.task_name": "t"}).open()
-    for i in range(30):
-        w.write("/joint_states", _joint_state(i, ["a", "b"]), 10 * S + i * 20_000_000)
-        if i in (0, 7, 29):  # readable at any moment by all three readers
-            assert len(list(bags.iter_messages(path))) == i + 1
-            assert _mcap_count(w.mcap_path) == i + 1
-            with Reader(path) as r:
-                assert sum(1 for _ in r.messages()) == i + 1
+    dt = 50_000_000                     # 20 Hz: 20 messages per second of recording
+    per_chunk = int(bags.CHUNK_SECONDS * S // dt)
+    for i in range(100):
+        w.write("/joint_states", _joint_state(i, ["a", "b"]), 10 * S + i * dt)
+        if i in (0, 7, 29, 64, 99):
+            readable = len(list(bags.iter_messages(path)))
+            assert i + 1 - per_chunk <= readable <= i + 1, (i, readable)
+            assert bags.bag_custom_data(path)[bags.STATE_KEY] == bags.STATE_RECORDING
     with pytest.raises(DataError, match="before the previous"):
         w.write("/joint_states", _joint_state(0, ["a", "b"]), 10 * S)
-    assert bags.bag_custom_data(path)[bags.STATE_KEY] == bags.STATE_RECORDING
     w.close()
     assert bags.bag_custom_data(path) == {bags.STATE_KEY: bags.STATE_COMPLETE, "lfd.task_name": "t"}
-    with Reader(path) as r:  # indexed now: chunk indexes present, zstd chunks
-        assert r.message_count == 30 and r.storage.storages[0].chunks
+    chunks = _chunk_index(w.mcap_path)
+    assert len(chunks) >= 100 // per_chunk and all(c.compression == "zstd" for c in chunks)
+    assert max(c.message_end_time - c.message_start_time for c in chunks) < bags.CHUNK_SECONDS * S
+    with Reader(path) as r:  # rosbags: indexed
+        assert r.message_count == 100 and sum(1 for _ in r.messages()) == 100
     msgs = list(bags.iter_messages(path))
-    assert [m[1] for m in msgs] == [10 * S + i * 20_000_000 for i in range(30)]
+    assert [m[1] for m in msgs] == [10 * S + i * dt for i in range(100)]
     assert list(msgs[5][2].position) == pytest.approx([0.05, 0.051])
-    assert _mcap_count(w.mcap_path) == 30
+    assert _mcap_count(w.mcap_path) == 100
     assert sorted(os.listdir(path)) == ["j.mcap", "metadata.yaml"]
 
 
@@ -70,22 +83,44 @@ def test_existing_bags_are_never_overwritten(tmp_path):
         bags.BagWriter(tmp_path / "b")
 
 
-def test_damaged_mcap_is_recovered_to_its_readable_prefix(tmp_path):
-    path = tmp_path / "cut"
-    w = bags.JournalBagWriter(path).open()
-    for i in range(20):
-        w.write("/joint_states", _joint_state(i, ["a"]), 10 * S + i * S)
-    w._fd and os.close(w._fd)  # simulate a power loss: no close, then cut the file mid-record
-    data = w.mcap_path.read_bytes()
-    w.mcap_path.write_bytes(data[: len(data) - 60])
-    with pytest.raises(DataError, match="cannot read bag"):
-        list(bags.iter_messages(path))
-    msgs, complete = bags.scan_mcap(w.mcap_path)
-    assert not complete and 15 <= len(msgs) < 20
-    summary = bags.rebuild_metadata(path)
-    assert summary["recovered"] and summary["topics"] == {"/joint_states": len(msgs)}
-    assert (path / "cut.mcap.damaged").exists()
-    assert len(list(bags.iter_messages(path))) == len(msgs)
+def test_a_cut_bag_loses_at_most_the_chunk_it_was_cut_in(tmp_path, capsys):
+    """Cut a shipped bag at several points of its size: `lfd bag repair` keeps every message of
+    the chunks before the cut (each spans under CHUNK_SECONDS), re-derives the demonstration when
+    the cut took it, and the repaired bag passes `lfd bag check`."""
+    import shutil
+
+    from lfd_sim_bridge import bag_cli
+
+    src = ROOT / "bags" / "pick_and_place" / "pp_01"
+    original, complete = bags.scan_mcap(src / "pp_01.mcap")
+    assert complete and len(original) == 410
+    chunks = _chunk_index(src / "pp_01.mcap")
+    assert max(c.message_end_time - c.message_start_time for c in chunks) < bags.CHUNK_SECONDS * S
+    size = (src / "pp_01.mcap").stat().st_size
+    for fraction in (0.03, 0.25, 0.5, 0.73, 0.97):
+        cut = int(size * fraction)
+        bag = tmp_path / f"cut{int(100 * fraction)}" / "pp_01"
+        shutil.copytree(src, bag)
+        (bag / "pp_01.mcap").write_bytes((src / "pp_01.mcap").read_bytes()[:cut])
+        with pytest.raises(DataError, match="cannot read bag"):
+            list(bags.iter_messages(bag))
+        # what must survive: every message of the chunks that end before the cut
+        whole = [c for c in chunks if c.chunk_start_offset + c.chunk_length <= cut]
+        kept_until = max((c.message_end_time for c in whole), default=-1)
+        expected = [m for m in original if m[2] <= kept_until]
+        msgs, complete = bags.scan_mcap(bag / "pp_01.mcap")
+        assert not complete and msgs == expected, (fraction, len(msgs), len(expected))
+        raw_kept = [m for m in expected if m[0] != bags.DEMONSTRATION_TOPIC]
+        if not raw_kept:   # cut inside the first chunk: nothing to make a demonstration of, said so
+            assert bag_cli.repair(bag) == 1
+            assert "no /joint_states messages" in capsys.readouterr().err
+            continue
+        assert bag_cli.repair(bag) == 0
+        assert (bag / "pp_01.mcap.damaged").exists()
+        assert bag_cli.check([bag]) == 0
+        repaired = list(bags.iter_messages(bag))
+        assert len(repaired) == len(raw_kept) + 1   # + the (kept or re-derived) demonstration
+        assert bags.read_demonstration(bag).demo_id == "pp_01"
 
 
 WRITER = textwrap.dedent("""
@@ -146,11 +181,12 @@ def test_sigkilled_writer_leaves_a_readable_bag_that_repair_completes(tmp_path):
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     assert proc.returncode == -signal.SIGKILL
-    # Readable as it is, by rosbags (through lfd_data) and by mcap; still marked as recording.
+    # Readable as it is (lfd_data reads it record by record up to the last complete chunk: at most
+    # CHUNK_SECONDS = 50 joint states of the 150+ written are not yet on disk); still recording.
     msgs = list(bags.iter_messages(path))
     n_js = sum(1 for m in msgs if m[0] == "/joint_states")
-    assert n_js > 150 and any(m[0] == "/lfd/active_arm" for m in msgs)
-    assert _mcap_count(path / "killed.mcap") == len(msgs)
+    assert n_js > 150 - 50 and any(m[0] == "/lfd/active_arm" for m in msgs)
+    assert len(bags.scan_mcap(path / "killed.mcap")[0]) == len(msgs)
     assert bags.bag_custom_data(path)[bags.STATE_KEY] == bags.STATE_RECORDING
     with pytest.raises(DataError, match="no demonstration"):
         bags.read_demonstrations(path)

@@ -1,6 +1,51 @@
 rosbag2_bagfile_information:
+  version: 9
+  storage_identifier: mcap
+  relative_file_paths:
+  - wb_07.mcap
+  duration:
+    nanoseconds: 9800000000
+  starting_time:
+    nanoseconds_since_epoch: 3600000000
+  message_count: 291
+  topics_with_message_count:
+  - topic_metadata:
+      name: /fiducials
+      type: lfd_msgs/msg/ObjectPoseArray
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
+    message_count: 53
+  - topic_metadata:
+      name: /joint_states
+      type: sensor_msgs/msg/JointState
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+    message_count: 197
+  - topic_metadata:
+      name: /lfd/active_arm
+      type: std_msgs/msg/UInt8
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_6138bd83d8c3569cb80a667db03cfc1629f529fee79d944c39c34e352e72f010
+    message_count: 40
+  - topic_metadata:
+      name: /lfd/demonstration
+      type: lfd_msgs/msg/Demonstration
+      serialization_format: cdr
+      offered_qos_profiles: []
+      type_description_hash: RIHS01_ad2f1a0e1a6a559499e2650ada3668ad978bbac30b689a7c51805db09938e81b
+    message_count: 1
   compression_format: ''
   compression_mode: ''
+  files:
+  - path: wb_07.mcap
+    starting_time:
+      nanoseconds_since_epoch: 3600000000
+    duration:
+      nanoseconds: 9800000000
+    message_count: 291
   custom_data:
     lfd.demo_id: wb_07
     lfd.initial_arm: '0'
@@ -11,49 +56,4 @@ rosbag2_bagfile_information:
     lfd.start_ns: '3600000000'
     lfd.state: complete
     lfd.task_name: whiteboard
-  duration:
-    nanoseconds: 9800000000
-  files:
-  - duration:
-      nanoseconds: 9800000000
-    message_count: 291
-    path: wb_07.mcap
-    starting_time:
-      nanoseconds_since_epoch: 3600000000
-  message_count: 291
-  relative_file_paths:
-  - wb_07.mcap
-  ros_distro: rosbags
-  starting_time:
-    nanoseconds_since_epoch: 3600000000
-  storage_identifier: mcap
-  topics_with_message_count:
-  - message_count: 53
-    topic_metadata:
-      name: /fiducials
-      offered_qos_profiles: []
-      serialization_format: cdr
-      type: lfd_msgs/msg/ObjectPoseArray
-      type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-  - message_count: 197
-    topic_metadata:
-      name: /joint_states
-      offered_qos_profiles: []
-      serialization_format: cdr
-      type: sensor_msgs/msg/JointState
-      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 40
-    topic_metadata:
-      name: /lfd/active_arm
-      offered_qos_profiles: []
-      serialization_format: cdr
-      type: std_msgs/msg/UInt8
-      type_description_hash: RIHS01_6138bd83d8c3569cb80a667db03cfc1629f529fee79d944c39c34e352e72f010
-  - message_count: 1
-    topic_metadata:
-      name: /lfd/demonstration
-      offered_qos_profiles: []
-      serialization_format: cdr
-      type: lfd_msgs/msg/Demonstration
-      type_description_hash: RIHS01_ad2f1a0e1a6a559499e2650ada3668ad978bbac30b689a7c51805db09938e81b
-  version: 9
+  ros_distro: jazzy
