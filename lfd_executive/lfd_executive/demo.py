@@ -70,6 +70,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--configurations", metavar="FILE.yaml", help="trial configurations (scene format); default: 5 novel ones")
     p.add_argument("--bags", nargs="+", help="demonstration bags to learn from (default: the shipped ones of the task)")
     p.add_argument("--model", help="replay an existing model directory instead of learning")
+    p.add_argument("--library", metavar="SEG_OR_MODEL",
+                   help="thesis Exp. 2 (Ch. 4.5.2): learn from the new demonstration(s) of --bags and a skill library made "
+                        "from one pre-segmented demonstration of this segmentation JSON / model directory")
+    p.add_argument("--library-demo", metavar="ID", help="the library's demonstration (default: the first of --library)")
     p.add_argument("--seed", type=int, default=0, help="master seed of learning (reported)")
     p.add_argument("--chains", type=int, default=10)
     p.add_argument("--segmentation", action="append", default=[], metavar="NAME=VALUE",
@@ -262,6 +266,16 @@ def run(args: argparse.Namespace) -> int:
     except DataError as exc:
         print(f"lfd demo: {exc}", file=sys.stderr)
         return 1
+    library_report = None
+    if args.library:   # thesis Exp. 2: learned here (in-process), replayed over DDS as --model is
+        from lfd_executive.library_experiment import run_library_learning
+
+        try:
+            model_path, library_message, library_report = run_library_learning(args, out, settings, ROOT / task["bags"])
+        except DataError as exc:
+            print(f"lfd demo: {exc}", file=sys.stderr)
+            return 1
+        args.model = str(model_path)
     print(f"lfd demo: task {args.task}, method {args.method}, seed {args.seed}, {len(configurations)} configurations; "
           f"output {out}", flush=True)
     graph = Graph(out, base_scene.name, args.gui, task.get("bridge"), learning=settings)
@@ -269,7 +283,7 @@ def run(args: argparse.Namespace) -> int:
         # -- learn ----------------------------------------------------------------------------
         if args.model:
             model_dir = pathlib.Path(args.model).resolve()
-            learn_message = f"replaying the existing model {model_dir}"
+            learn_message = library_message if library_report else f"replaying the existing model {model_dir}"
         else:
             model_dir = out / "model"
             bags = [str(pathlib.Path(b).resolve()) for b in (args.bags or [ROOT / task["bags"]])]
@@ -315,7 +329,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         graph.close()
     report = write_report(out, args, model_dir, trials, learn_message, time.monotonic() - t_start,
-                          settings=settings if not args.model else {}, comparison=comparison)
+                          settings=settings if not args.model or library_report else {}, comparison=comparison,
+                          library=library_report)
     print(f"\n{report['successes']} / {report['trials_total']} trials succeeded "
           f"({sum(t['status'] == 'unreachable' for t in trials)} unreachable) in {report['wall_time_s']:.0f} s")
     print(f"report: {out / 'report.md'} and {out / 'report.json'}")
@@ -331,7 +346,8 @@ def _jsonable(v):
 
 
 def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[dict], learn_message: str,
-                 wall: float, settings: dict | None = None, comparison: dict | None = None) -> dict:
+                 wall: float, settings: dict | None = None, comparison: dict | None = None,
+                 library: dict | None = None) -> dict:
     figures = {}
     for name, title in (("segmentation.png", "Segmentation (thesis Fig. 4.4 style)"),
                         ("fsa_basic.png", "FSA before semantic splitting (Fig. 5.3a style)"),
@@ -355,6 +371,8 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
     if comparison:
         report["comparison"] = {m: {"successes": int(sum(r)), "trials": [bool(x) for x in r]} for m, r in comparison.items()}
     report["segmentation_scores"] = scores
+    if library:
+        report["library_experiment"] = library
     (out / "report.json").write_text(json.dumps(report, indent=1))
     lines = [f"# lfd demo: {args.task}", "",
              f"- method: **{args.method}**, seed {args.seed}, {args.chains} chains x {args.iterations} iterations"
@@ -376,6 +394,10 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
         for m, r in comparison.items():
             lines.append(f"| {m} | " + " | ".join("success" if x else "failure" for x in r) + f" | {sum(r)} / {len(r)} |")
         lines.append("")
+    if library:
+        from lfd_executive.library_experiment import report_lines
+
+        lines += report_lines(library)
     lines += score_lines
     for title, path in figures.items():
         lines += [f"## {title}", "", f"![{title}]({path})", ""]

@@ -93,6 +93,55 @@ class SkillLibrary:
         return cls(arms)
 
     @classmethod
+    def from_labelled(cls, demos, segmentation: Segmentation, config=None) -> "SkillLibrary":
+        """A library from pre-segmented demonstrations (thesis Ch. 4.5.2: "we simulate a previously
+        existing library of skills by providing the robot with a pre-segmented demonstration"):
+        each motion category of ``segmentation`` (labels of these ``demos``, per arm) becomes a
+        frozen mode whose VAR parameters are the MNIW posterior mean given the steps it labels
+        (A = M_n, Sigma = S_n / (nu_n - d - 1)), in the units of these demonstrations'
+        preprocessing (``config``: its prior and VAR order; default ``SegmentationConfig()``)."""
+        from lfd_segmentation import mniw
+        from lfd_segmentation.config import SegmentationConfig
+        from lfd_segmentation.core import arm_chunks, prepare
+        from lfd_segmentation.sampler import make_prior
+
+        cfg = config or SegmentationConfig()
+        by_id = {d.demo_id: d for d in demos}
+        arms = {}
+        for arm in sorted({int(dl.arm) for dl in segmentation.demos}):
+            entries = [dl for dl in segmentation.demos if int(dl.arm) == arm]
+            missing = [dl.demo_id for dl in entries if dl.demo_id not in by_id]
+            if missing:
+                raise DataError(f"the segmentation names demonstrations that are not given: {missing}")
+            members = [(by_id[dl.demo_id], dl, *arm_chunks(by_id[dl.demo_id], arm)) for dl in entries]
+            members = [m for m in members if m[2]]
+            problem = prepare([m[2] for m in members], [m[0].demo_id for m in members], cfg, arm=arm, min_steps=1)
+            r, d = cfg.ar_order, problem.d
+            rows, labs = [], []
+            for si, seq in enumerate(problem.seqs):
+                _, dl, _, idx = members[problem.seq_index[si]]
+                if len(dl.labels) != by_id[dl.demo_id].num_steps:
+                    raise DataError(f"the segmentation of {dl.demo_id!r} has {len(dl.labels)} labels for "
+                                    f"{by_id[dl.demo_id].num_steps} steps")
+                modelled = np.concatenate([np.asarray(i)[r:] for i in idx if len(i) > r])
+                rows.append(seq.Zxy)
+                labs.append(np.asarray(dl.labels)[modelled])
+            Z, lab = np.vstack(rows), np.concatenate(labs)
+            keep = lab >= 0
+            cats = sorted(int(k) for k in np.unique(lab[keep]))
+            S = np.stack([Z[lab == k].T @ Z[lab == k] for k in cats])
+            n = np.array([int(np.sum(lab == k)) for k in cats])
+            m = Z.shape[1] - d
+            prior = make_prior(d, m, cfg, problem.S0_diag)
+            Mn, _, nu_n, Sn = mniw.posterior(prior, S, n)
+            Sigma = Sn / (nu_n - d - 1.0)[:, None, None]
+            counts = np.array([sum(1 for x in labs if np.any(x == k)) for k in cats], np.int64)
+            arms[arm] = ArmLibrary(arm, d, r, cfg.affine, problem.preprocessing, cats, Mn, Sigma, counts, len(problem.seqs))
+        if not arms:
+            raise DataError("the segmentation labels no demonstration steps to build a library from")
+        return cls(arms)
+
+    @classmethod
     def from_fit(cls, fit_result, arm: int = 0) -> "SkillLibrary":
         return cls({arm: ArmLibrary.from_model(arm, fit_result.model)})
 
