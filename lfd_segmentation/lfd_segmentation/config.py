@@ -45,6 +45,13 @@ class SegmentationConfig:
     sticky_kappa: float = 100.0      # kappa (sticky self-transition bias)
     sticky_kappa_prior: tuple = (100.0, 1.0)
     resample_hyperparameters: bool = True
+    # the MNIW prior's scales chosen by the data (Gibbs updates, sampler.Chain._sample_prior_scales):
+    # sigma_scale (S0 = sigma_scale (nu - d - 1) diag(cov(diff))) and k_precision (K = k_precision I) start at
+    # the values above and are resampled under these Gamma(shape, rate) hyperpriors
+    resample_sigma_scale: bool = False
+    sigma_scale_prior: tuple = (1.0, 0.5)
+    resample_k_precision: bool = False
+    k_precision_prior: tuple = (1.0, 1.0)
     # -- moves --------------------------------------------------------------------------------
     initial_blocks: int = 2          # initial mode sequence: this many blocks per sequence, unique labels
     data_driven_birth: bool = True   # birth proposals fitted on a random window (Hughes et al. 2012)
@@ -88,6 +95,12 @@ class SegmentationConfig:
             raise DataError(f"prior_mean must be 'zero' or 'identity' (got {self.prior_mean!r})")
         if self.initial_blocks < 1:
             raise DataError("initial_blocks must be >= 1")
+        if self.jobs < 0:
+            raise DataError(f"jobs must be >= 0 (0 = one per CPU core; got {self.jobs})")
+        if self.smoothing_radius < 0:
+            raise DataError(f"smoothing_radius must be >= 0 (0 = no smoothing; got {self.smoothing_radius})")
+        if not 0 <= self.seed < 2**63:
+            raise DataError(f"seed must lie in 0 .. 2**63-1 (got {self.seed})")
         return self
 
 

@@ -279,14 +279,18 @@ def _raw_parameters(A: np.ndarray, Sigma: np.ndarray, pp: Preprocessing, r: int,
     return {"A_raw": [B.tolist() for B in blocks], "b_raw": b.tolist(), "Sigma_raw": (np.diag(s) @ Sigma @ np.diag(s)).tolist()}
 
 
-def _prior_record(problem: Problem) -> dict:
-    """The MNIW prior the chains actually used (as built by :func:`sampler.make_prior`)."""
-    cfg = problem.config
+def _prior_record(problem: Problem, hyper: dict) -> dict:
+    """The MNIW prior of the kept chain at its last sweep (as built by :func:`sampler.make_prior`, with
+    the scales the chain resampled, when it did)."""
+    cfg = problem.config.replace(sigma_scale=hyper.get("sigma_scale"), k_precision=hyper.get("k_precision"))
     m = problem.d * cfg.ar_order + int(cfg.affine)
     p = make_prior(problem.d, m, cfg, problem.S0_diag)
     return {"M": "identity" if cfg.prior_mean == "identity" else "zeros", "K": f"{cfg.k_precision} * I",
             "nu": float(p.nu), "S0_diag": np.diag(p.S0).tolist(),
-            "mean_Sigma_diag": (cfg.sigma_scale * problem.S0_diag).tolist()}
+            "mean_Sigma_diag": (cfg.sigma_scale * problem.S0_diag).tolist(),
+            "sigma_scale": cfg.sigma_scale, "k_precision": cfg.k_precision,
+            "resampled": {"sigma_scale": problem.config.resample_sigma_scale,
+                          "k_precision": problem.config.resample_k_precision}}
 
 
 def finish(problem: Problem, results: list[ChainResult], next_label: int) -> tuple[FitResult, int]:
@@ -336,7 +340,7 @@ def finish(problem: Problem, results: list[ChainResult], next_label: int) -> tup
         "dimension": problem.d, "ar_order": cfg.ar_order, "affine": cfg.affine,
         "modelled_dimensions": [int(i) for i in np.flatnonzero(problem.preprocessing.keep)],
         "preprocessing": {**problem.preprocessing.to_dict(), "smoothing_radius": cfg.smoothing_radius},
-        "prior": _prior_record(problem),
+        "prior": _prior_record(problem, br.hyper),
         "hyperparameters": br.hyper,
         "best_chain": best, "chain_seed": br.seed, "chain_seeds": [r.seed for r in results],
         "acceptance": br.accept,

@@ -97,6 +97,10 @@ class Chain:
         self.q = seqs[0].Zxy.shape[1]
         self.m = self.q - d
         self.prior = make_prior(d, self.m, config, S0_diag)
+        # the prior's scales as hyperparameters: S0 = s * S0_unit, K = c * I (see _sample_prior_scales)
+        self.s_scale = float(config.sigma_scale)
+        self.c_prec = float(config.k_precision)
+        self.S0_unit = self.prior.S0 / self.s_scale
         self.Zxy = np.ascontiguousarray(np.vstack([s.Zxy for s in seqs]))
         self.off = np.concatenate([[0], np.cumsum([s.length for s in seqs])]).astype(np.int64)
         self._c0 = -0.5 * d * math.log(2.0 * math.pi)
@@ -350,7 +354,7 @@ class Chain:
 
     # -- split-merge (Hughes, Fox, Sudderth 2012) -------------------------------------------------
     def _sm_constants(self):
-        if not hasattr(self, "_smc"):
+        if getattr(self, "_smc", None) is None:
             p = self.prior
             d = self.d
             lmg = 0.25 * d * (d - 1) * math.log(math.pi) + sum(math.lgamma(0.5 * p.nu - 0.5 * j) for j in range(d))
@@ -564,6 +568,39 @@ class Chain:
                 g, k, lp = g2, k2, lp2
         self.gamma, self.kappa = g, k
 
+    def _sample_prior_scales(self) -> None:
+        """Gibbs updates of the MNIW prior's two scales from the current modes (the data choose them).
+
+        ``S0 = s * S0_unit`` (S0_unit = (nu - d - 1) diag(cov(diff))) and ``K = c * I`` with Gamma(shape,
+        rate) hyperpriors are conjugate to the K+ modes' IW / matrix-normal densities:
+
+            s | Sigma_{1:K} ~ Gamma(a_s + K nu d / 2,  b_s + 1/2 sum_k tr(S0_unit Sigma_k^{-1})),
+            c | A, Sigma   ~ Gamma(a_c + K d m / 2,   b_c + 1/2 sum_k tr(Sigma_k^{-1} (A_k - M)(A_k - M)^T)).
+
+        The first is the hierarchical Wishart scale of Rasmussen's infinite Gaussian mixture (NIPS 2000;
+        Goerur & Rasmussen, J. Comput. Sci. Technol. 25, 2010, compare it with fixed base measures);
+        the second is the shared-precision case of the ARD prior on the VAR dynamics of Fox, Sudderth,
+        Jordan & Willsky (IEEE Trans. Signal Process. 59, 2011, Sec. IV; the toolbox's 'ARD' prior type).
+        Library (frozen) modes come from another fit and are left out."""
+        cfg = self.cfg
+        rows = np.flatnonzero(self.alive & ~self.frozen)
+        if len(rows) == 0:
+            return
+        d, m, nu = self.d, self.m, float(self.prior.nu)
+        Si = np.linalg.inv(self.Sigma[rows])
+        if cfg.resample_sigma_scale:
+            a, b = cfg.sigma_scale_prior
+            tr = float(np.einsum("ij,kji->", self.S0_unit, Si))
+            self.s_scale = float(self.rng.gamma(a + 0.5 * len(rows) * nu * d, 1.0 / (b + 0.5 * tr)))
+            self.prior.S0 = self.s_scale * self.S0_unit
+        if cfg.resample_k_precision:
+            a, b = cfg.k_precision_prior
+            D = self.A[rows] - self.prior.M
+            tr = float(np.einsum("kij,kil,kjl->", Si, D, D))
+            self.c_prec = float(self.rng.gamma(a + 0.5 * len(rows) * d * m, 1.0 / (b + 0.5 * tr)))
+            self.prior.K = self.c_prec * np.eye(m)
+        self._smc = None
+
     def log_likelihood(self) -> float:
         """sum_i log p(y_i | F_i, eta_i, theta); cached for the next sweep's feature moves."""
         self._seq_ll = np.array([self._loglik(i) for i in range(self.N)])
@@ -578,6 +615,8 @@ class Chain:
             self._split_merge()
         self._sample_eta()
         self._sample_theta()
+        if self.cfg.resample_sigma_scale or self.cfg.resample_k_precision:
+            self._sample_prior_scales()
         self._sample_hyper()
         return self.log_likelihood()
 
@@ -590,7 +629,8 @@ class Chain:
             A={k: self.A[k].tolist() for k in used}, Sigma={k: self.Sigma[k].tolist() for k in used},
             frozen_id={k: self.frozen_id[k] for k in used if k in self.frozen_id},
             features=[[int(k) for k in self._feats(i)] for i in range(self.N)],
-            hyper={"ibp_mass_alpha": self.alpha, "transition_gamma": self.gamma, "sticky_kappa": self.kappa},
+            hyper={"ibp_mass_alpha": self.alpha, "transition_gamma": self.gamma, "sticky_kappa": self.kappa,
+                   "sigma_scale": self.s_scale, "k_precision": self.c_prec},
             accept={k: list(v) for k, v in self.accept.items()},
         )
 

@@ -17,7 +17,8 @@ from lfd_segmentation.sampler import Chain, make_prior
 # sweep given the data with a fresh draw of the data given the parameters (successive-conditional).
 N_OBJ, T_GW, Y0 = 3, 8, 0.5
 GW_CFG = SegmentationConfig(ibp_mass=1.5, transition_gamma=1.0, sticky_kappa=3.0, resample_hyperparameters=False,
-                            k_precision=10.0, sigma_scale=1.0)
+                            k_precision=10.0, sigma_scale=1.0, resample_sigma_scale=True, sigma_scale_prior=(10.0, 10.0),
+                            resample_k_precision=True, k_precision_prior=(20.0, 2.0))
 
 
 def _seqdata(y):
@@ -32,19 +33,23 @@ def _simulate(rng, z, A, Sig):
     return np.array(y)
 
 
-def _stats(F, z, A, Sig):
+def _stats(F, z, A, Sig, s, c):
     k0 = z[0][0]
     return [F.sum(1).mean(), int(np.sum(F.sum(0) > 0)), sum(int(np.sum(np.diff(zz) != 0)) for zz in z), A[k0],
-            math.log(Sig[k0])]
+            math.log(Sig[k0]), math.log(s), math.log(c)]
 
 
 def _marginal_conditional(cfg, n, rng):
-    """Exact draws from the prior: IBP(alpha) with no empty row, MNIW(M, K^-1, nu, S0) modes (d = 1),
-    eta ~ Gamma(gamma + kappa [j = k]), uniform initial mode, sticky transitions."""
-    p = make_prior(1, 1, cfg)
-    M, K, nu, S0 = p.M[0, 0], p.K[0, 0], p.nu, p.S0[0, 0]
+    """Exact draws from the prior: IBP(alpha) with no empty row, the prior's scales from their Gamma
+    hyperpriors, MNIW(M, K^-1, nu, S0) modes (d = 1), eta ~ Gamma(gamma + kappa [j = k]), uniform initial
+    mode, sticky transitions."""
+    p = make_prior(1, 1, cfg.replace(sigma_scale=1.0, k_precision=1.0))
+    M, nu, S0_unit = p.M[0, 0], p.nu, p.S0[0, 0]
     out = []
     while len(out) < n:
+        s = rng.gamma(cfg.sigma_scale_prior[0], 1.0 / cfg.sigma_scale_prior[1])
+        K = rng.gamma(cfg.k_precision_prior[0], 1.0 / cfg.k_precision_prior[1])
+        S0 = s * S0_unit
         m, rows = [], []
         for i in range(1, N_OBJ + 1):
             r = [k for k in range(len(m)) if rng.random() < m[k] / i]
@@ -73,7 +78,7 @@ def _marginal_conditional(cfg, n, rng):
                 a = min(int(np.searchsorted(C[a], rng.random())), nf - 1)
                 zz.append(a)
             z.append(f[np.array(zz)])
-        out.append(_stats(F, z, A, Sig))
+        out.append(_stats(F, z, A, Sig, s, K))
     return np.array(out)
 
 
@@ -90,14 +95,15 @@ def _successive_conditional(cfg, n, seed, burn=150):
         ch._compute_ll(np.flatnonzero(ch.alive))
         ch._seq_ll = None
         if it >= burn:
-            out.append(_stats(ch.F, ch.z, ch.A[:, 0, 0], ch.Sigma[:, 0, 0]))
+            out.append(_stats(ch.F, ch.z, ch.A[:, 0, 0], ch.Sigma[:, 0, 0], ch.s_scale, ch.c_prec))
     return np.array(out), ch
 
 
 def test_joint_geweke_with_the_likelihood_on():
     """Every move of a default sweep (shared-feature MH, data-driven birth/death, split-merge, blocked z,
-    eta, theta), with the likelihood on, on 3 sequences x 8 steps of 1-D data. Statistics: features per
-    object, K+, number of mode switches, A and log Sigma of the first step's mode; batch-means z-scores.
+    eta, theta, the prior's scales s and c), with the likelihood on, on 3 sequences x 8 steps of 1-D data.
+    Statistics: features per object, K+, number of mode switches, A and log Sigma of the first step's mode,
+    log s, log c; batch-means z-scores.
     (Measured: the first round's window-only birth scoring gives z ~ 9 on the feature counts.)"""
     cfg = GW_CFG.replace(split_merge=True)
     mc = _marginal_conditional(cfg, 4000, np.random.default_rng(0))
@@ -107,8 +113,8 @@ def test_joint_geweke_with_the_likelihood_on():
     bm = sc[:len(sc) // nb * nb].reshape(nb, -1, sc.shape[1]).mean(1)
     se = np.sqrt(bm.var(0, ddof=1) / nb + mc.var(0) / len(mc))
     zscores = (sc.mean(0) - mc.mean(0)) / se
-    assert np.all(np.abs(zscores) < 4.0), dict(zip(["features/object", "K+", "switches", "A", "log Sigma"],
-                                                   zscores.round(2)))
+    names = ["features/object", "K+", "switches", "A", "log Sigma", "log s", "log c"]
+    assert np.all(np.abs(zscores) < 4.0), dict(zip(names, zscores.round(2)))
 
 
 # -- hyperparameter updates against their exact conditionals -------------------------------------------
