@@ -2,7 +2,7 @@
 # Regenerates the shipped demonstration bags with the simulated PR2 and its scripted teacher
 # (object poses from ArUco detection of the head camera's images). Bags are never overwritten:
 # move the old ones away first, or give another output folder: bags/regenerate.sh /tmp/newbags
-# Takes about 5 minutes on 2 cores.
+# Takes about 8 minutes on 2 cores. Each bag gets its teacher_phases.yaml (scoring only).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 LFD=.venv/bin/lfd
@@ -18,4 +18,9 @@ $LFD record --task whiteboard --configurations bags/whiteboard/configurations.ya
     --out "$OUT/whiteboard" --prefix wb --seed 11
 $LFD record --task whiteboard --configurations bags/whiteboard/configurations.yaml --select 1 \
     --variant over_head --out "$OUT/whiteboard" --prefix wb --index-start 7 --seed 11
-$LFD bag check "$OUT/pick_and_place" "$OUT/whiteboard"
+# The second pick-and-place set (other configurations in the same region; issue 11).
+$LFD record --task pick_and_place --configurations bags/pick_and_place_b/configurations.yaml \
+    --out "$OUT/pick_and_place_b" --prefix pp_b --seed 21
+$LFD record --task pick_and_place --configurations bags/pick_and_place_b/configurations.yaml --select 1 \
+    --variant fast --out "$OUT/pick_and_place_b" --prefix pp_b --index-start 5 --seed 21
+$LFD bag check "$OUT/pick_and_place" "$OUT/whiteboard" "$OUT/pick_and_place_b"

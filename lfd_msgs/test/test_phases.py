@@ -38,7 +38,7 @@ def test_round_trip_and_errors(tmp_path):
         TeacherPhases("d", "t", 0, [("a", 2.0, 1.0)])
 
 
-@pytest.mark.parametrize("task", ["pick_and_place", "whiteboard"])
+@pytest.mark.parametrize("task", ["pick_and_place", "whiteboard", "pick_and_place_b"])
 def test_shipped_bags_have_aligned_phases(task):
     """Every shipped bag has its teacher's phases; they span the recording, the regenerated
     timeline matched the recorded tool path (annotate_phases.py), and the gripper closes and
@@ -52,7 +52,8 @@ def test_shipped_bags_have_aligned_phases(task):
         assert ph is not None, f"{bag} has no teacher_phases.yaml"
         demo = read_demonstration(bag)
         assert ph.demo_id == demo.demo_id and ph.task_name == demo.task_name
-        assert ph.alignment["rms_path_error_m"] < 0.005 and ph.alignment["best_shift_s"] == 0.0
+        if ph.alignment:    # regenerated (annotate_phases.py); recorded ones come from the bridge itself
+            assert ph.alignment["rms_path_error_m"] < 0.005 and ph.alignment["best_shift_s"] == 0.0
         names = ph.step_names(demo.times)
         assert 0 <= ph.phases[0][1] < 1.5 and ph.phases[-1][2] <= demo.times[-1] + 0.2
         assert np.mean(names == REST) < 0.25   # wb_07: 1 s still before, 0.8 s after
@@ -60,6 +61,6 @@ def test_shipped_bags_have_aligned_phases(task):
         closed = g < 0.5 * (g.max() + g.min())
         close_at = int(np.argmax(closed))
         assert closed.any() and names[close_at] == "grasp_lift", (bag.name, names[close_at])
-        if task == "pick_and_place":
+        if task.startswith("pick_and_place"):
             open_at = close_at + int(np.argmax(~closed[close_at:]))
             assert names[open_at] == "place", (bag.name, names[open_at])
