@@ -21,6 +21,7 @@ SUBCOMMANDS = {
     "fsa": ("lfd_fsa.cli", "build the task FSA (with semantic splitting) and draw it"),
     "record": ("lfd_sim_bridge.record_cli", "record demonstrations with the simulated PR2 and its scripted teacher into bags"),
     "bag": ("lfd_sim_bridge.bag_cli", "inspect, check and repair demonstration bags"),
+    "subgoals": ("lfd_segmentation.subgoals.cli", "portable subgoal discovery (thesis Ch. 3): the Light-Chain experiment, IGMM / E-M options"),
     "score": ("lfd_executive.evaluation", "score a model or segmentation: sharing across demonstrations, Hamming distance "
                                           "to the teacher's phases, how the coordinate frames were decided"),
 }

@@ -1,0 +1,84 @@
+"""``lfd subgoals --out DIR``: the Light-Chain portable subgoal discovery experiment (thesis Ch. 3).
+
+Writes DIR/fig3_2_igmm_clusters.png, fig3_3a_agents.png, fig3_3b_em_k.png, table.md,
+results.json and steps.npz. ``--scale default`` (about 20-25 minutes on 2 cores) or
+``--scale thesis`` (1,000 novel tasks x 10 episodes x 10 repeats, IGMM 10,000 + 10,000 sweeps:
+overnight); every setting can be overridden.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+
+from lfd_segmentation.subgoals.experiment import (DEFAULT_SCALE, THESIS_SCALE, _progress_total, agent_names,
+                                                  run_experiment)
+
+_OVERRIDES = ("subgoal_samples", "collect_episodes_per_task", "igmm_burn_in", "igmm_samples", "igmm_prior_scale",
+              "em_restarts", "gestation_episodes", "novel_tasks", "episodes", "repeats", "max_steps",
+              "max_option_steps", "option_check_trials", "seed")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (figures, table.md, results.json)")
+    p.add_argument("--scale", choices=("default", "thesis"), default="default",
+                   help="default: 100 novel tasks x 5 repeats, IGMM 1,000 + 1,000 sweeps; thesis: 1,000 x 10, 10,000 + 10,000")
+    for name in _OVERRIDES:
+        typ = float if name == "igmm_prior_scale" else int
+        p.add_argument("--" + name.replace("_", "-"), type=typ, default=None, metavar="N",
+                       help=f"override (default scale {getattr(DEFAULT_SCALE, name)}, thesis {getattr(THESIS_SCALE, name)})")
+    p.add_argument("--em-k", type=int, nargs="+", default=None, metavar="K", help="E-M cluster counts (default 2 3 4 5 6)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+class _Bar:
+    def __init__(self, total: int, stream=sys.stderr, width: int = 30):
+        self.total, self.stream, self.width = max(total, 1), stream, width
+        self.done = 0
+        self.t0 = time.time()
+        self.last = 0.0
+
+    def __call__(self, repeat: int, text: str) -> None:
+        self.done += 1
+        now = time.time()
+        if now - self.last < 0.5 and self.done < self.total:
+            return
+        self.last = now
+        f = min(1.0, self.done / self.total)
+        n = int(round(self.width * f))
+        el = now - self.t0
+        eta = el / f - el if f > 0 else 0.0
+        self.stream.write(f"\r[{'#' * n}{'.' * (self.width - n)}] {100 * f:5.1f}%  repeat {repeat + 1}  {text:<24.24s}"
+                          f"  {el:6.0f}s elapsed, ~{eta:5.0f}s left ")
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = THESIS_SCALE if args.scale == "thesis" else DEFAULT_SCALE
+    changes = {n: getattr(args, n) for n in _OVERRIDES if getattr(args, n) is not None}
+    if args.em_k is not None:
+        changes["em_k"] = tuple(args.em_k)
+    cfg = dataclasses.replace(cfg, **changes)
+    try:
+        cfg.validate()
+    except ValueError as exc:
+        print(f"lfd subgoals: {exc}", file=sys.stderr)
+        return 2
+    print(f"lfd subgoals: scale {args.scale}, seed {cfg.seed}; {cfg.repeats} repeats x {cfg.novel_tasks} novel tasks x "
+          f"{cfg.episodes} episodes; {cfg.subgoal_samples} subgoal samples; IGMM {cfg.igmm_burn_in} + {cfg.igmm_samples} "
+          f"sweeps; E-M K = {list(cfg.em_k)} ({cfg.em_restarts} restarts); gestation {cfg.gestation_episodes} episodes",
+          file=sys.stderr)
+    bar = None if args.quiet else _Bar(_progress_total(cfg))
+    t0 = time.time()
+    summary = run_experiment(cfg, args.out, bar)
+    if bar:
+        bar.close()
+    print(summary["table"])
+    print(f"lfd subgoals: wrote {args.out}/ (fig3_2_igmm_clusters.png, fig3_3a_agents.png, fig3_3b_em_k.png, table.md, "
+          f"results.json, steps.npz) in {time.time() - t0:.0f} s")
+    return 0
