@@ -130,11 +130,11 @@ def score_segmentation(seg: Segmentation, bags_by_id: dict[str, pathlib.Path]) -
 
 
 def frame_decision_kind(decision: dict) -> str:
-    """``"cluster"`` (a cluster larger than the other frames'), ``"tie"`` (a tie-break) or ``"none"``."""
-    if decision.get("tie"):
-        return "tie"
-    return "none" if decision.get("coordinate_frame") in ("none", "") or max(decision.get("cluster_sizes") or [0]) == 0 \
-        else "cluster"
+    """``"cluster"`` (a cluster larger than the other frames'), ``"tie"`` (a tie-break) or ``"none"``
+    (:attr:`lfd_frames.detection.FrameDecision.decided_by` of a decision in ``frames.json``)."""
+    from lfd_frames.detection import decided_by
+
+    return decided_by(bool(decision.get("tie")), decision.get("coordinate_frame", ""), decision.get("cluster_sizes"))
 
 
 def frame_scores(model_dir: pathlib.Path, seg: Segmentation) -> tuple[dict, dict]:

@@ -73,6 +73,8 @@ def test_model_frames_decided_by_clusters_and_ties(tmp_path):
             {"demo_id": d.demo_id, "source_bag": str(BAGS / d.demo_id)} for d in ds]}))
         s = evaluation.evaluate(model)
         f = s["frames"]
+        kinds = [d.decided_by for d in decisions]     # lfd_frames' own account, as frames.json gives it back
+        assert [kinds.count(k) for k in ("cluster", "tie", "none")] == [f["cluster"], f["tie"], f["none"]]
         assert f["cluster"] + f["tie"] + f["none"] == f["segments"] == sum(len(d.segments) for d in out.demos)
         if keep is None:
             assert s["hamming_to_teacher"] == 0.0 and f["fraction_from_cluster"] >= 0.9

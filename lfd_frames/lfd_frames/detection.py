@@ -98,6 +98,20 @@ class FrameDecision:
     tie: bool = False               # several frames had the same largest cluster
     reason: str = ""
 
+    @property
+    def decided_by(self) -> str:
+        """How the frame was decided: ``"cluster"`` (its cluster in that frame is larger than those
+        of every other candidate frame), ``"tie"`` (equally large clusters, broken by the rules
+        of the module docstring) or ``"none"`` (in no cluster of two or more end points)."""
+        return decided_by(self.tie, self.coordinate_frame, self.cluster_sizes)
+
+
+def decided_by(tie: bool, coordinate_frame: str, cluster_sizes) -> str:
+    """:attr:`FrameDecision.decided_by` from its fields (e.g. of a decision read back from JSON)."""
+    if tie:
+        return "tie"
+    return "none" if coordinate_frame in (FRAME_NONE, "") or max(cluster_sizes or [0]) == 0 else "cluster"
+
 
 @dataclass
 class _SegmentRef:
