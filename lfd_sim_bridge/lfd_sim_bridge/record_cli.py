@@ -33,7 +33,7 @@ import random
 import sys
 import time
 
-TASKS = ("pick_and_place", "whiteboard")
+TASKS = ("pick_and_place", "whiteboard", "table_assembly")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,6 +60,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds allowed per teacher run")
     parser.add_argument("--attach", action="store_true",
                         help="use the sim_bridge_node and demo_recorder_node already running in this ROS domain")
+    parser.add_argument("--correction-after", default="", metavar="VARIANT",
+                        help="per configuration: reset, run the teacher's VARIANT unrecorded (the failed attempt, e.g. "
+                             "table_assembly's nominal_grasp), then record the correction from that state (is_correction; "
+                             "the same data as --correction --attach after an interrupted replay)")
     parser.add_argument("--correction", action="store_true",
                         help="one demonstration of the rest of the task from where the robot is now (thesis Ch. 5.3.3): "
                              "no scene reset, teacher from_current_state, recorded as a correction (usually with --attach)")
@@ -171,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
     except (DataError, ValueError) as exc:
         print(f"lfd record: {exc}", file=sys.stderr)
         return 2
-    prefix = args.prefix or {"pick_and_place": "pp", "whiteboard": "wb"}[args.task]
+    prefix = args.prefix or {"pick_and_place": "pp", "whiteboard": "wb", "table_assembly": "ta"}[args.task]
     plan = []
     index = args.index_start
     for k in numbers:
@@ -248,8 +252,15 @@ def run(args: argparse.Namespace) -> int:
                 if not r.success:
                     raise RuntimeError(f"{demo_id}: reset failed: {r.message}")
                 time.sleep(1.0)  # objects settle; fiducials of the new configuration arrive
+                if args.correction_after:   # the failed attempt, not recorded
+                    t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.correction_after,
+                                                              speed=args.speed, seed=args.seed + 1000 + i), args.timeout)
+                    if not t.success:
+                        raise RuntimeError(f"{demo_id}: the attempt before the correction failed: {t.message}")
+                    time.sleep(1.0)
             req = StartRecording.Request(task_name=args.task, demo_id=demo_id, bag_path=str((args.out / demo_id).resolve()),
-                                         required_objects=required, active_arm=0, is_correction=bool(args.correction))
+                                         required_objects=required, active_arm=0,
+                                         is_correction=bool(args.correction or args.correction_after))
             deadline = time.monotonic() + 120
             while True:
                 r = _call(node, start_rec, req, 30)
@@ -263,7 +274,8 @@ def run(args: argparse.Namespace) -> int:
             seed = args.seed + args.index_start - 1 + i
             teacher_phases.clear()
             t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed, seed=seed,
-                                                      from_current_state=bool(args.correction)), args.timeout)
+                                                      from_current_state=bool(args.correction or args.correction_after)),
+                      args.timeout)
             s = _call(node, stop_rec, StopRecording.Request(), 120)
             if not t.success:
                 raise RuntimeError(f"{demo_id}: teacher failed: {t.message} (the partial bag is kept: {s.bag_path})")

@@ -197,7 +197,8 @@ class Pr2Sim:
         self._grasp: list[tuple[int, str, float] | None] = [None, None]   # (constraint, object, opening)
         # Task models that live in the physics (the table assembly's screw): called after every
         # step / at reset; grasp checks per object id: fn(sim, arm, body) -> "" (the pads really
-        # close on it) or the reason of a miss (then the pads pass it by until the gripper opens)
+        # close on it), the reason of a miss (then the pads pass it by until the gripper opens) or
+        # None (no grasp: the pads only press on it)
         self._step_hooks: list[Callable[["Pr2Sim"], None]] = []
         self._reset_hooks: list[Callable[["Pr2Sim"], None]] = []
         self._grasp_checks: dict[str, Callable[["Pr2Sim", int, int], str]] = {}
@@ -434,6 +435,8 @@ class Pr2Sim:
                     oid = next(k for k, v in self._bodies.items() if v == body)
                     check = self._grasp_checks.get(oid)
                     miss = check(self, a, body) if check is not None else ""
+                    if miss is None:
+                        continue        # no grasp, the pads just press on it
                     if miss:
                         self._refuse_grasp(a, body, miss)
                         continue

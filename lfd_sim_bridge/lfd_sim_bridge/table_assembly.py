@@ -41,7 +41,8 @@ Screw joint (:class:`ScrewJoint`, run after every physics step by the simulator)
   tip) keeps the leg coaxial with the hole: it stands by itself.
 * **Tight**: at ``SCREW_LENGTH`` (14 mm, after ``TURNS_TO_TIGHT`` = 4 turns) the leg's end face is
   seated on the board: the joint becomes a fixed constraint (no further turning; a person feels
-  the leg go tight).
+  the leg go tight), and a hand still turning it slips on it (its grasp constraint's force drops
+  to ``TIGHT_SLIP_FORCE``) instead of dragging the tabletop round.
 
 The joint transmits no thread friction torque to the tabletop before it is tight; holding the
 tabletop (the other arm pressing on it) is part of the demonstrated task, as in the thesis.
@@ -90,6 +91,7 @@ STAND_DEPTH = PILOT_DEPTH + 2.5 * PITCH         # 9.5 mm
 STRIP_TILT_DEG = 25.0
 SCREW_MAX_FORCE = 500.0                         # N, per point constraint
 UPPER_PIVOT = 0.10                              # m above the tip, the second axis constraint
+TIGHT_SLIP_FORCE = 3.0                          # N: a hand turning a tight leg slips on it
 GRASP_MAX_MISALIGN_DEG = 15.0
 PAD_SPAN = (-0.05, 0.02)                        # pad extent along the tool x axis (pr2.urdf)
 FAILURE_REASONS = ("out of reach", "missed grasp", "leg dropped", "screw not engaged", "leg fell",
@@ -149,6 +151,17 @@ def leg_grasp_check(sim, arm: int, body: int) -> str:
     lo, hi = max(e - LEG_WIDTH / 2, PAD_SPAN[0]), min(e + LEG_WIDTH / 2, PAD_SPAN[1])
     if hi - lo < 0.6 * LEG_WIDTH:
         return f"only the pad tips reach the leg ({max(hi - lo, 0) * 1000:.0f} mm of its width)"
+    return ""
+
+
+def tabletop_grasp_check(sim, arm: int, body: int) -> str | None:
+    """The board is only gripped across its thickness (the closing axis within 20 deg of its
+    normal, at an edge); pads touching its face otherwise just press on it (None)."""
+    tool = sim._link_world(sim._tool[arm])
+    top = _pose(*pb.getBasePositionAndOrientation(body, physicsClientId=sim._cid))
+    n = quat_to_matrix(top[3:])[:, 2]
+    if abs(float(quat_to_matrix(tool[3:])[:, 1] @ n)) < np.cos(np.deg2rad(20.0)):
+        return None
     return ""
 
 
@@ -273,18 +286,18 @@ class ScrewJoint:
             st.depth = self.screw_length
             self._remove_constraints()
             leg, top = self.poses()
-            rel = pose_compose(pose_inverse(top), leg)
-            # fix the leg coaxial with the hole at full depth (removes the solver's small drift)
-            Rrel = quat_to_matrix(rel[3:])
-            psi = float(np.arctan2(Rrel[1, 0], Rrel[0, 0]))
-            Rz = np.array([[np.cos(psi), -np.sin(psi), 0], [np.sin(psi), np.cos(psi), 0], [0, 0, 1.0]])
-            pos = HOLE_IN_TOP - np.array([0, 0, st.depth]) - Rz @ self.tip_in_leg
-            k = pb.createConstraint(self.top, -1, self.leg, -1, pb.JOINT_FIXED, [0, 0, 0], list(pos), [0, 0, 0],
-                                    list(matrix_to_quat(Rz)), [0, 0, 0, 1], physicsClientId=self.c)
+            rel = pose_compose(pose_inverse(top), leg)      # fixed where it is now (no snapping)
+            k = pb.createConstraint(self.top, -1, self.leg, -1, pb.JOINT_FIXED, [0, 0, 0], list(rel[:3]), [0, 0, 0],
+                                    list(rel[3:]), [0, 0, 0, 1], physicsClientId=self.c)
             pb.changeConstraint(k, maxForce=4 * SCREW_MAX_FORCE, physicsClientId=self.c)
             self._cons = [k]
             st.tight = st.standing = True
             self._event(f"leg tight after {st.turns:.2f} turns")
+            # turning on, the pads slip around the tight leg instead of dragging the tabletop
+            for a in (0, 1):
+                g = self.sim._grasp[a]
+                if g is not None and g[1] == LEG_ID:
+                    pb.changeConstraint(g[0], maxForce=TIGHT_SLIP_FORCE, physicsClientId=self.c)
             return
         if not st.standing and st.depth >= STAND_DEPTH:
             st.standing = True
@@ -312,6 +325,7 @@ class TableAssembly:
         sim._step_hooks.append(self.screw.step)
         sim._reset_hooks.append(self.screw.reset)
         sim._grasp_checks[LEG_ID] = leg_grasp_check
+        sim._grasp_checks[TABLETOP_ID] = tabletop_grasp_check
 
 
 # -- judge ------------------------------------------------------------------------------------------
@@ -366,3 +380,47 @@ def judge(sim, teacher_error: str = "") -> Verdict:
     if m["depth"] < STAND_DEPTH - 0.0005:
         return v(False, f"leg loose: screwed in only {m['depth'] * 1000:.1f} mm (needs {STAND_DEPTH * 1000:.1f})")
     return v(True, "")
+
+
+# -- trial groups (thesis Ch. 5.4.1, Fig. 5.1) -------------------------------------------------------
+# World frame, the leg lying on the table (leg_pose_spec), the tabletop's default pose jittered.
+# The ranges come from the nominal grasp's measured failures (benchmarks/table_assembly.py; the
+# note of issue 12): the nominal grasp turns the wrist with the leg by at most 30 deg and the pads
+# hold up to 15 deg off the leg's faces, so it misses beyond |yaw| = 45 deg; the left arm reaches a
+# top-down grasp at table height up to x = 0.77 m (at y ~ 0.3), so a leg centred beyond ~0.78 m is
+# too far to grasp at its centre, while its closer end (angled towards the robot) is in reach.
+TRIAL_GROUPS = {
+    "straight": {"x": (0.50, 0.62), "y": (0.36, 0.42), "yaw_deg": (-20.0, 20.0)},
+    "far_away": {"x": (0.79, 0.82), "y": (0.34, 0.40), "yaw_deg": (40.0, 55.0)},
+    "difficult_angle": {"x": (0.50, 0.62), "y": (0.32, 0.40), "yaw_deg": (55.0, 80.0)},
+}
+TABLETOP_RANGE = {"x": (0.60, 0.65), "y": (-0.04, 0.03), "yaw_deg": (-10.0, 10.0)}
+
+
+def _overlap(leg_xy, leg_yaw_deg, top_xy, top_yaw_deg, margin=0.03) -> bool:
+    """Whether the lying leg (with its screw) comes within ``margin`` of the tabletop's footprint."""
+    th = np.deg2rad(leg_yaw_deg)
+    axis = np.array([np.sin(th), -np.cos(th)])                   # leg z in the world (lying_leg_quat)
+    c, s = np.cos(np.deg2rad(top_yaw_deg)), np.sin(np.deg2rad(top_yaw_deg))
+    R = np.array([[c, -s], [s, c]])
+    half = np.array(TABLETOP_SIZE[:2]) / 2 + margin + LEG_WIDTH / 2
+    for u in np.linspace(-LEG_LENGTH / 2 - SCREW_LENGTH, LEG_LENGTH / 2, 30):
+        p = R.T @ (np.asarray(leg_xy) + u * axis - np.asarray(top_xy))
+        if np.all(np.abs(p) < half):
+            return True
+    return False
+
+
+def random_configuration(group: str, rng) -> dict:
+    """One configuration of a trial group: {tabletop: pose spec, leg: pose spec} (world frame)."""
+    if group not in TRIAL_GROUPS:
+        raise ValueError(f"unknown trial group {group!r}; groups: {', '.join(TRIAL_GROUPS)}")
+    g = TRIAL_GROUPS[group]
+    for _ in range(200):
+        tx, ty, tyaw = (float(rng.uniform(*TABLETOP_RANGE[k])) for k in ("x", "y", "yaw_deg"))
+        lx, ly = float(rng.uniform(*g["x"])), float(rng.uniform(*g["y"]))
+        lyaw = float(rng.uniform(*g["yaw_deg"])) * (1 if group == "far_away" else float(rng.choice([-1, 1])))
+        if not _overlap((lx, ly), lyaw, (tx, ty), tyaw):
+            return {TABLETOP_ID: {"position": [round(tx, 4), round(ty, 4)], "yaw_deg": round(tyaw, 2)},
+                    LEG_ID: leg_pose_spec(lx, ly, lyaw)}
+    raise ValueError(f"no configuration of group {group!r} without the leg touching the tabletop")

@@ -135,7 +135,7 @@ def _choose_yaw(ctx, arm, point, yaws, nominal=False):
     straight = np.pi / 2 if arm == 0 else -np.pi / 2       # leg along y: closing along x
     best = None
     for y in yaws:
-        y_wrapped = float((y - straight + np.pi) % (2 * np.pi) - np.pi) + straight
+        y_wrapped = float((y - straight + np.pi / 2) % np.pi - np.pi / 2) + straight    # pads symmetric
         if nominal:
             lim = np.deg2rad(NOMINAL_YAW_RANGE_DEG)
             y_wrapped = straight + float(np.clip(y_wrapped - straight, -lim, lim))
@@ -151,7 +151,7 @@ def _choose_yaw(ctx, arm, point, yaws, nominal=False):
     return y
 
 
-def _farthest_reach(ctx, arm, target) -> np.ndarray:
+def _farthest_reach(ctx, arm, target, above: float) -> np.ndarray:
     """The point farthest along the line from the shoulder to ``target`` (same height and
     orientation) that the arm reaches: fully extended, short of a too-far grasp point."""
     sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y, target[2]])
@@ -160,7 +160,7 @@ def _farthest_reach(ctx, arm, target) -> np.ndarray:
         mid = 0.5 * (lo + hi)
         p = target.copy()
         p[:3] = sh + mid * (target[:3] - sh)
-        if ctx.reachable(arm, p):
+        if ctx.reachable(arm, p) and ctx.reachable(arm, _with_z(p, above)):
             lo = mid
         else:
             hi = mid
@@ -177,15 +177,16 @@ def _grasp_leg(ctx, arm, along: float, nominal: bool, step_reach: str, step_gras
     point = leg[:3] + along * a + np.array([0, 0, rng.uniform(0.002, 0.006)])
     yaw = _choose_yaw(ctx, arm, point, _grasp_yaws(leg), nominal=nominal)
     grasp = np.concatenate([point, down_quat(yaw)])
-    if not ctx.reachable(arm, grasp):
+    above = rng.uniform(0.08, 0.12)
+    if not (ctx.reachable(arm, grasp) and ctx.reachable(arm, _with_z(grasp, above))):
         if not nominal:
             raise TeacherError(f"table_assembly: the leg at {np.round(point, 3).tolist()} (torso frame) is out of "
                                f"the {ARM_NAMES[arm]} arm's reach")
-        grasp = _farthest_reach(ctx, arm, grasp)
+        grasp = _farthest_reach(ctx, arm, grasp, above)
     pl = ctx.planner(arm)
     if ctx.sim.gripper_target(arm) < GRIPPER_OPEN - 0.01:
         pl.grip(GRIPPER_OPEN, step_reach)
-    pl.move(_with_z(grasp, rng.uniform(0.08, 0.12)), step_reach, mean_speed=0.28, min_time=1.2, blend=(0.02, 0.08),
+    pl.move(_with_z(grasp, above), step_reach, mean_speed=0.28, min_time=1.2, blend=(0.02, 0.08),
             bow=0.06, bow_up=0.08)
     pl.move(grasp, step_grasp, mean_speed=0.10, min_time=0.9)
     pl.grip(0.0, step_grasp, lead=rng.uniform(0.05, 0.12))
@@ -197,7 +198,16 @@ def _back_off(ctx, arm, step) -> Iterator[ArmMotion]:
     pl = ctx.planner(arm)
     if ctx.sim.gripper_target(arm) < GRIPPER_OPEN - 0.01:
         pl.grip(GRIPPER_OPEN, step)
-    pl.move(_with_z(ctx.tool(arm), ctx.rng.uniform(0.06, 0.09)), step, mean_speed=0.12, min_time=0.8)
+    tool = ctx.tool(arm)
+    sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y])
+    towards = (sh - tool[:2]) / max(np.linalg.norm(sh - tool[:2]), 1e-9)
+    up = ctx.rng.uniform(0.06, 0.09)
+    for back in (0.0, 0.04, 0.08, 0.12):       # fully extended: up and back towards the shoulder
+        p = _with_z(tool, up)
+        p[:2] += towards * back
+        if ctx.reachable(arm, p):
+            break
+    pl.move(p, step, mean_speed=0.12, min_time=0.8)
     yield ctx.motion(arm, pl, step)
 
 
@@ -367,18 +377,29 @@ def _switch_arms(ctx, a, b) -> Iterator[ArmMotion]:
     pl = ctx.planner(a)
     pl.grip(GRIPPER_OPEN, "switch_arms")
     pl.move(back, "switch_arms", mean_speed=0.10, min_time=0.8)
+    pl.move(_with_z(back, rng.uniform(0.10, 0.13)), "switch_arms", mean_speed=0.12, min_time=0.8)
     top = ctx.poses()[ta.TABLETOP_ID]
     Rt = quat_to_matrix(top[3:])
     side = 1.0 if a == 0 else -1.0
-    spot = top[:3] + Rt @ np.array([rng.uniform(-0.06, 0.0), side * rng.uniform(0.02, 0.06), ta.TABLETOP_SIZE[2] / 2])
     # the open hand presses down on the board, the pad tips (2 cm ahead of the tool frame) 3 mm in
-    hold = np.concatenate([spot + [0, 0, 0.02 - 0.003], down_quat(rng.uniform(-0.3, 0.3))])
-    pl.move(_with_z(hold, 0.08), "hold_tabletop", mean_speed=0.25, min_time=1.2, blend=(0.02, 0.1), bow_up=0.1)
+    hold = None
+    for _ in range(12):
+        # behind the hole on the arm's side, 14-20 cm from the leg (the arm passes clear of it)
+        spot = top[:3] + Rt @ np.array([rng.uniform(0.04, 0.09), side * rng.uniform(0.02, 0.09), ta.TABLETOP_SIZE[2] / 2])
+        cand = np.concatenate([spot + [0, 0, 0.02 - 0.003], down_quat(rng.uniform(-0.4, 0.4) + rng.choice([0, np.pi / 2]))])
+        if ctx.reachable(a, cand) and ctx.reachable(a, _with_z(cand, 0.08)):
+            hold = cand
+            break
+    if hold is None:
+        raise TeacherError(f"table_assembly: the tabletop is out of the {ARM_NAMES[a]} arm's reach to hold it")
+    pl.move(_with_z(hold, 0.08), "hold_tabletop", mean_speed=0.20, min_time=1.4, blend=(0.02, 0.1))
     pl.move(hold, "hold_tabletop", mean_speed=0.06, min_time=0.8)
     yield ctx.motion(a, pl, "holding the tabletop")
 
 
 def _screw_in(ctx, b) -> Iterator[ArmMotion]:
+    """Half turns of the wrist roll (about the tool's x axis, pointing down: clockwise seen from
+    above), the hand following the thread down by half the pitch each, until the leg is tight."""
     sim, rng = ctx.sim, ctx.rng
     screw = sim.table_assembly.screw
     half = rng.uniform(1.0, 1.4) / ctx.speed
@@ -393,7 +414,7 @@ def _screw_in(ctx, b) -> Iterator[ArmMotion]:
         if not res.ok:
             raise TeacherError("table_assembly: the screwing hand cannot follow the thread down")
         q1 = res.q.copy()
-        q1[6] += HALF_TURN          # wrist roll about the tool's x (pointing down): clockwise seen from above
+        q1[6] += HALF_TURN
         yield ctx.joint_motion(b, q1, half, 0.0, "screw")
     if not screw.state.tight:
         raise TeacherError(f"table_assembly: the leg is not tight after {screw.state.turns:.1f} turns")
