@@ -23,7 +23,6 @@ status: 0 when every trial succeeded, 3 when some did not, 1 on an error before 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import pathlib
 import random
@@ -34,6 +33,7 @@ import time
 import numpy as np
 
 from lfd_data import DataError
+from lfd_data.atomic import write_json, write_text
 
 from lfd_segmentation.config import parse_settings
 
@@ -81,6 +81,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=1000)
     p.add_argument("--timeout", type=float, default=180.0, help="seconds per trial")
     p.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
+    p.add_argument("--overwrite", action="store_true", help="replace the report and model of an earlier run in --out")
 
 
 class Graph:
@@ -176,12 +177,22 @@ class GroundTruth:
 
 
 def judge_pick_and_place(scene, poses: dict[str, np.ndarray]) -> tuple[bool, str]:
-    """Red block resting on the green block: bottom on the top face (<= 1.5 cm), centre over it."""
-    from lfd_data.geometry import point_in_frame
+    """Red block resting on the green block: bottom on the top face (<= 1.5 cm), centre over it,
+    and the green block standing upright on the table (not knocked over, not pushed off it)."""
+    from lfd_data.geometry import point_in_frame, quat_to_matrix
 
     red, green = scene.object("red_block"), scene.object("green_block")
     if "red_block" not in poses or "green_block" not in poses:
         return False, "ground truth lacks a block"
+    g = np.asarray(poses["green_block"], float)
+    table = scene.table
+    lo = np.asarray(table.position) - np.asarray(table.size[:2]) / 2
+    hi = np.asarray(table.position) + np.asarray(table.size[:2]) / 2
+    if not (np.all(lo <= g[:2]) and np.all(g[:2] <= hi)) or abs(g[2] - green.half_height - table.height) > 0.01:
+        return False, f"green block is not on the table: at ({g[0]:.3f}, {g[1]:.3f}, {g[2]:.3f}) m"
+    tilt = float(np.degrees(np.arccos(np.clip(quat_to_matrix(g[3:])[2, 2], -1.0, 1.0))))
+    if tilt > 10.0:
+        return False, f"green block knocked over: tilted {tilt:.0f} deg"
     rel = point_in_frame(poses["green_block"], poses["red_block"][:3])
     gap = rel[2] - green.half_height - red.half_height
     inside = bool(np.all(np.abs(rel[:2]) <= green.half_extents[:2]))
@@ -249,6 +260,26 @@ def run_trial(graph, truth, args, model_dir, base_scene, config: dict, number: i
     return trial
 
 
+def check_arguments(args: argparse.Namespace, out: pathlib.Path) -> None:
+    """The rule of every lfd command, applied before the graph starts: the output folder can be
+    written and holds no earlier report or model unless ``--overwrite``; the numbers are in range.
+    Raises :class:`DataError` (one line)."""
+    from lfd_data.atomic import check_output_dir
+    from lfd_data.checks import check_count, check_number, check_seed
+
+    check_count(args.chains, "--chains", 1, 1000)
+    check_count(args.iterations, "--iterations", 1, 1_000_000)
+    check_seed(args.seed, "--seed", default_marker=None)
+    check_number(args.timeout, "--timeout (s)", minimum=0.0, strict_minimum=True)
+    check_output_dir(out, overwrite=True, what="output folder")
+    earlier = [n for n in ("report.json", "report.md", "model") if (out / n).exists()]
+    if earlier and not args.overwrite:
+        raise DataError(f"{out} holds the results of an earlier run ({', '.join(earlier)}); "
+                        f"choose another --out or add --overwrite")
+    if args.model and not (pathlib.Path(args.model) / "model.json").is_file():
+        raise DataError(f"--model {args.model} holds no model (no model.json)")
+
+
 def run(args: argparse.Namespace) -> int:
     from lfd_msgs.srv import LearnTask
 
@@ -257,12 +288,13 @@ def run(args: argparse.Namespace) -> int:
 
     task = TASKS[args.task]
     out = pathlib.Path(args.out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
     t_start = time.monotonic()
     try:
+        check_arguments(args, out)   # before anything runs: outputs writable, numbers in range
         scene_name, configurations = load_configurations(args.configurations or task["configurations"])
         base_scene = load_scene(scene_name or task["scene"])
         settings = {**task.get("segmentation", {}), **parse_settings(args.segmentation)}
+        out.mkdir(parents=True, exist_ok=True)
     except DataError as exc:
         print(f"lfd demo: {exc}", file=sys.stderr)
         return 1
@@ -373,7 +405,7 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
     report["segmentation_scores"] = scores
     if library:
         report["library_experiment"] = library
-    (out / "report.json").write_text(json.dumps(report, indent=1))
+    write_json(out / "report.json", report, indent=1)   # atomic (lfd_data.atomic)
     lines = [f"# lfd demo: {args.task}", "",
              f"- method: **{args.method}**, seed {args.seed}, {args.chains} chains x {args.iterations} iterations"
              + "".join(f", {k}={v}" for k, v in (settings or {}).items()),
@@ -401,5 +433,5 @@ def write_report(out: pathlib.Path, args, model_dir: pathlib.Path, trials: list[
     lines += score_lines
     for title, path in figures.items():
         lines += [f"## {title}", "", f"![{title}]({path})", ""]
-    (out / "report.md").write_text("\n".join(lines))
+    write_text(out / "report.md", "\n".join(lines))
     return report

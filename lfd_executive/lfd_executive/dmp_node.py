@@ -67,6 +67,12 @@ def plan_markers(plan: DmpPlanResult, goal_pose: np.ndarray, stamp, frame_id: st
     return out
 
 
+# Request limits: a plan is at most MAX_PLAN_TIME s at a resolution of at least MIN_DT s (so at most
+# 600 000 steps), a DMP has at most MAX_BASES basis functions per dimension.
+MAX_PLAN_TIME = 600.0
+MIN_DT = 1e-3
+MAX_BASES = 500
+
 class DmpPlannerNode(Node):
     """Serves /lfd/learn_dmp and /lfd/plan_dmp; publishes plans and their markers."""
 
@@ -98,6 +104,11 @@ class DmpPlannerNode(Node):
     # -- services ---------------------------------------------------------------------------
     def _learn(self, request, response):
         try:
+            from lfd_data.checks import check_count, check_number, check_request_numbers
+
+            check_request_numbers(request)
+            check_count(request.num_bases, "num_bases", 1, MAX_BASES, default_zero=True)
+            check_number(request.k_gain, "k_gain", maximum=1e6)
             if len(request.poses) != len(request.times):
                 raise DataError(f"{len(request.poses)} poses for {len(request.times)} times")
             poses = np.array([pose_from_msg(p) for p in request.poses], float).reshape(-1, 7)
@@ -120,6 +131,16 @@ class DmpPlannerNode(Node):
 
     def _plan(self, request, response):
         try:
+            from lfd_data.checks import check_number, check_request_numbers
+
+            check_request_numbers(request)
+            if request.arm not in (0, 1):
+                raise DataError(f"arm must be 0 (left) or 1 (right), got {request.arm}")
+            if request.dt != 0.0:
+                check_number(request.dt, "dt (s)", minimum=MIN_DT, maximum=1.0)
+            check_number(request.tau, "tau (s)", maximum=MAX_PLAN_TIME)
+            check_number(request.max_time, "max_time (s)", maximum=MAX_PLAN_TIME)
+            check_number(request.t0, "t0 (s)", minimum=0.0, maximum=MAX_PLAN_TIME)
             dmp = dmp_from_msg(request.dmp)
             tw = request.start_velocity
             velocity = np.array([tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z])

@@ -58,6 +58,8 @@ def wait_future(future, timeout: float, what: str, cancel: threading.Event | Non
     return future.result()
 
 
+MAX_REPLAY_TIMEOUT = 24 * 3600.0   # s: the longest replay a request may ask for
+
 class DdsRobot:
     """The Robot of lfd_executive.replay over DDS: observation from topics, execution by action."""
 
@@ -225,10 +227,15 @@ class ExecutiveNode(Node):
 
     # -- replay -----------------------------------------------------------------------------
     def _replay(self, model_dir: str, method: str, timeout: float, feedback=None):
-        model = self._load(model_dir)
+        from lfd_data.checks import check_number
+
+        # the request is checked before its model becomes the current one: a refused request
+        # leaves the executive's model as it was
         method = method or self.get_parameter("method").value
         if method not in METHODS:
             raise DataError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+        check_number(timeout, "timeout (s)", maximum=MAX_REPLAY_TIMEOUT)
+        model = self._load(model_dir)
         self.robot.object_ids = model.object_ids
         self.robot.forget_objects()  # only detections made from now on describe this trial's scene
         replayer = TaskReplayer(model, self.robot, self.planner, method=method, dt=float(self.get_parameter("dt").value),
@@ -348,6 +355,11 @@ class ExecutiveNode(Node):
     def _on_relearn(self, request, response):
         """Segment everything (demonstrations + corrections) from scratch and rebuild the model."""
         def work(resp):
+            from lfd_data.checks import check_mcmc_budget, check_path
+
+            check_mcmc_budget(request)
+            if request.model_dir:
+                check_path(request.model_dir, "model_dir")
             model = self._load(self._model_dir or self.get_parameter("model_dir").value)
             bags = [str(pathlib.Path(self._model_dir) / "demonstrations" / d.demo_id) for d in model.demonstrations]
             bags += [c for c in list(request.bag_paths) + self.corrections if c not in bags]

@@ -29,8 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 class ProgressBar:
     """A one-line progress bar on stderr."""
 
-    def __init__(self, stream=sys.stderr) -> None:
-        self.stream, self.start, self.last = stream, time.monotonic(), ""
+    def __init__(self, stream=None) -> None:
+        self.stream, self.start, self.last = stream or sys.stderr, time.monotonic(), ""
 
     def __call__(self, p: LearningProgress) -> None:
         width = 30
@@ -48,7 +48,17 @@ class ProgressBar:
 
 def run(args: argparse.Namespace) -> int:
     try:
+        from lfd_data.checks import check_number
+        from lfd_segmentation.config import SegmentationConfig
+
+        from lfd_executive.learning import check_model_dir
+
         settings = parse_settings(args.segmentation)
+        # everything checked before learning: the settings, the budget, and that the model can be written
+        SegmentationConfig(**{**settings, "chains": args.chains, "iterations": args.iterations, "seed": args.seed,
+                              "jobs": args.jobs}).check()
+        check_number(args.frame_threshold, "--frame-threshold (m)", minimum=0.0)
+        check_model_dir(args.out, overwrite=args.overwrite)
         demos = load_demonstrations(args.bags)
         config = LearningConfig(chains=args.chains, iterations=args.iterations, seed=args.seed, jobs=args.jobs,
                                 frame_threshold=args.frame_threshold, segmentation=settings)

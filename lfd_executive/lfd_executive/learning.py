@@ -147,6 +147,7 @@ def _decision_dict(decision) -> dict:
 def write_model(model: TaskModel, model_dir: str | pathlib.Path, overwrite: bool = False,
                 progress: Callable[[LearningProgress], None] | None = None) -> pathlib.Path:
     """Write the model files and its pictures (segmentation plot, FSA before/after splitting)."""
+    from lfd_data.atomic import directory_aside
     from lfd_segmentation.plot import plot_segmentation
 
     report = progress or (lambda p: None)

@@ -8,7 +8,6 @@ One learning job at a time: a request while busy is rejected with the reason.
 """
 from __future__ import annotations
 
-import os
 import threading
 
 from lfd_msgs.action import LearnTask as LearnTaskAction
@@ -72,8 +71,14 @@ class LearningNode(Node):
         with answer_errors(response, self.get_logger(), failed="learning failed: ", expected=(LearningCancelled,)):
             if not request.model_dir:
                 raise DataError("model_dir is empty: say where to write the model")
-            if os.path.exists(os.path.join(request.model_dir, "model.json")) and not request.overwrite:
-                raise DataError(f"{request.model_dir} already holds a model (set overwrite to replace it)")
+            from lfd_data.checks import check_mcmc_budget, check_path, check_request_numbers
+
+            from lfd_executive.learning import check_model_dir
+
+            check_path(request.model_dir, "model_dir")
+            check_mcmc_budget(request)       # before anything is used: e.g. a seed below -1 is refused
+            check_request_numbers(request)
+            check_model_dir(request.model_dir, overwrite=request.overwrite)   # writable; an old model only with overwrite
             demos = [demonstration_from_msg(m) for m in request.demonstrations]
             demos += load_demonstrations(list(request.bag_paths)) if request.bag_paths else []
             config = self._config(request)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import pathlib
 import sys
 
@@ -37,6 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--object-pose-at", choices=("start", "end"), default="start",
                         help="object pose that defines an object frame: at the segment's start (default) or end")
     parser.add_argument("--quiet", "-q", action="store_true", help="print only the summary")
+    parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
 
 def decisions_to_json_dict(decisions, distance_threshold: float, object_pose_at: str) -> dict:
@@ -45,26 +45,31 @@ def decisions_to_json_dict(decisions, distance_threshold: float, object_pose_at:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lfd_data.atomic import check_output_file, write_json
     from lfd_data.bags import load_demonstrations
+    from lfd_data.checks import check_number
 
+    seg_path = pathlib.Path(args.segmentation)
+    output = pathlib.Path(args.output) if args.output else seg_path.with_name(seg_path.stem + "_frames.json")
+    dec_path = pathlib.Path(args.decisions) if args.decisions else output.with_name(output.stem + "_decisions.json")
     try:
+        check_number(args.distance_threshold, "--distance-threshold (m)", minimum=0.0, strict_minimum=True)
+        # outputs first: writable, never the input, an existing one only with --overwrite
+        for f, what in ((output, "output"), (dec_path, "decisions file")):
+            if f.resolve() == seg_path.resolve():
+                raise DataError(f"{what} {f} is the input segmentation; choose another name")
+            check_output_file(f, overwrite=args.overwrite, what=what)
+        if output.resolve() == dec_path.resolve():
+            raise DataError("--output and --decisions name the same file")
         demos = load_demonstrations(args.bags)
         seg = Segmentation.load(args.segmentation)
         out, decisions = detect_frames(demos, seg, distance_threshold=args.distance_threshold,
                                        include_gripper=args.include_gripper, include_world=args.include_world,
                                        object_pose_at=args.object_pose_at)
+        out.save(str(output))   # atomic (lfd_data.atomic)
+        write_json(dec_path, decisions_to_json_dict(decisions, args.distance_threshold, args.object_pose_at), indent=1)
     except DataError as exc:
         print(f"lfd frames: {exc}", file=sys.stderr)
-        return 1
-    seg_path = pathlib.Path(args.segmentation)
-    output = pathlib.Path(args.output) if args.output else seg_path.with_name(seg_path.stem + "_frames.json")
-    dec_path = pathlib.Path(args.decisions) if args.decisions else output.with_name(output.stem + "_decisions.json")
-    try:
-        out.save(str(output))
-        dec_path.write_text(json.dumps(decisions_to_json_dict(decisions, args.distance_threshold, args.object_pose_at),
-                                       indent=1))
-    except OSError as exc:
-        print(f"lfd frames: cannot write results: {exc}", file=sys.stderr)
         return 1
     if not args.quiet:
         for d in decisions:

@@ -50,7 +50,10 @@ class FrameDetectionNode(Node):
 
     def _detect(self, request, response):
         try:
-            threshold = float(request.distance_threshold)
+            from lfd_data.checks import check_number, check_request_numbers
+
+            check_request_numbers(request)
+            threshold = check_number(request.distance_threshold, "distance_threshold", maximum=10.0)
             if threshold <= 0:
                 threshold = float(self.get_parameter("distance_threshold").value)
             demos = [demonstration_from_msg(m) for m in request.demonstrations]

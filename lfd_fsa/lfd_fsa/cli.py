@@ -31,6 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-bipartitions", type=int, default=DEFAULT_MAX_BIPARTITIONS,
                         help=f"parent bipartitions examined per node visit (default {DEFAULT_MAX_BIPARTITIONS})")
     parser.add_argument("--task-name", default=None, help="task name (default: the demonstrations')")
+    parser.add_argument("--overwrite", action="store_true", help="replace FSA files already in the output folder")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,7 +40,18 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 < args.alpha < 1.0:
         print(f"lfd fsa: --alpha must lie in (0, 1), got {args.alpha}", file=sys.stderr)
         return 2
+    from lfd_data.atomic import check_output_dir, check_output_file
+
+    out = pathlib.Path(args.output_dir)
     try:
+        if args.max_bipartitions < 1:
+            raise DataError(f"--max-bipartitions must be >= 1 (got {args.max_bipartitions})")
+        # outputs first: the folder can be written, existing FSA files only with --overwrite
+        check_output_dir(out, overwrite=True, what="output folder")
+        if out.is_dir():
+            for stem in ("fsa_basic", "fsa"):
+                for ext in ("json", "dot", args.format):
+                    check_output_file(out / f"{stem}.{ext}", overwrite=args.overwrite, what="FSA file")
         demos = load_demonstrations(args.bags)
         seg = Segmentation.load(args.segmentation)
         basic = build_fsa(demos, seg, task_name=args.task_name)
@@ -47,7 +59,6 @@ def run(args: argparse.Namespace) -> int:
     except DataError as exc:
         print(f"lfd fsa: {exc}", file=sys.stderr)
         return 1
-    out = pathlib.Path(args.output_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
         written = []

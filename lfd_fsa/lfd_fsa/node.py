@@ -112,6 +112,13 @@ class FsaServer(Node):
         return response
 
     def _build(self, request, response) -> None:
+        from lfd_data.atomic import check_output_file
+        from lfd_data.checks import check_path, check_request_numbers
+
+        check_request_numbers(request)
+        if request.output_path:   # checked before building: a path, writable (an old file is replaced)
+            check_path(request.output_path, "output_path")
+            check_output_file(request.output_path, overwrite=True, what="FSA file")
         demos = [demonstration_from_msg(m) for m in request.demonstrations]
         segmentation = segmentation_from_msg(request.segmentation)
         basic = build_fsa(demos, segmentation)
@@ -138,6 +145,9 @@ class FsaServer(Node):
 
     def _on_classify(self, request, response):
         with answer_errors(response, self.get_logger(), failed="classification failed: "):
+            from lfd_data.checks import check_request_numbers
+
+            check_request_numbers(request)
             method = (request.method or "fsa-split").strip().lower()
             if method not in METHODS:
                 raise DataError(f"unknown method {request.method!r}; known: {list(METHODS)}")

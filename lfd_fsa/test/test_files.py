@@ -120,10 +120,17 @@ def test_cli_builds_both_fsas_and_pictures(tmp_path, fsas, capsys):
         assert (out / name).is_file(), name
     assert Fsa.load(out / "fsa.json").edges() == split.edges()
     assert Fsa.load(out / "fsa_basic.json").edges() == basic.edges()
+    # existing FSA files: refused before any work unless --overwrite, nothing changed
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    rc = cli.run(parser.parse_args([bags[0], "-s", str(seg_path), "-o", str(out), "--format", "svg"]))
+    assert rc == 1
+    assert "exists already (use --overwrite" in capsys.readouterr().err
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before
     # a segmentation that does not match the bags: clear error, exit code 1
-    rc = cli.run(parser.parse_args([bags[0], "-s", str(seg_path), "-o", str(out)]))
+    rc = cli.run(parser.parse_args([bags[0], "-s", str(seg_path), "-o", str(out), "--overwrite"]))
     assert rc == 1
     assert "demo_01" in capsys.readouterr().err
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before
 
 
 def test_layout_with_self_loops_and_two_way_transitions(tmp_path):

@@ -6,6 +6,7 @@ array per demonstration (taken in sorted key order; all treated as one arm, 'lef
 from __future__ import annotations
 
 import argparse
+import pathlib
 import sys
 import time
 
@@ -32,11 +33,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save-library", metavar="FILE", help="save the learned modes as a skill library")
     p.add_argument("--plot", metavar="FIG.png", help="write a Figure-4.4-style plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
 
 class ProgressBar:
-    def __init__(self, stream=sys.stderr, width: int = 30) -> None:
-        self.stream, self.width = stream, width
+    def __init__(self, stream=None, width: int = 30) -> None:
+        self.stream, self.width = stream or sys.stderr, width   # sys.stderr as it is now, not at import
         self.t0 = time.time()
         self.last = 0.0
 
@@ -57,6 +59,12 @@ class ProgressBar:
 
 
 def _load_npz(path: str) -> tuple[list[str], list[np.ndarray]]:
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        if not pathlib.Path(path).is_file():
+            raise DataError(f"cannot read {path}: no such file")
+        raise DataError(f"{path} is not a NumPy .npz archive (np.savez writes one)")
     try:
         with np.load(path, allow_pickle=False) as z:
             names = sorted(z.files)
@@ -81,6 +89,14 @@ def run(args: argparse.Namespace) -> int:
                                     "ar_order": args.ar_order, "smoothing_radius": args.smoothing_radius,
                                     **parse_settings(args.segmentation)})
         cfg.check()
+        from lfd_data.atomic import check_output_file
+
+        # outputs first: writable, and an existing one only with --overwrite (before any sampling)
+        outputs = [(args.out, "result")] + [(f, what) for f, what in ((args.plot, "plot"), (args.save_library, "skill library")) if f]
+        for f, what in outputs:
+            check_output_file(f, overwrite=args.overwrite, what=what)
+        if len({str(pathlib.Path(f).resolve()) for f, _ in outputs}) < len(outputs):
+            raise DataError("--out, --plot and --save-library must name different files")
         library = SkillLibrary.load(args.library) if args.library else None
         npz = [p for p in args.inputs if str(p).endswith(".npz")]
         if npz and len(args.inputs) > 1:

@@ -53,6 +53,17 @@ class SegmentationNode(Node):
 
     # -- configuration -----------------------------------------------------------------------------
     def _config(self, request) -> SegmentationConfig:
+        from lfd_data.checks import check_mcmc_budget, check_path, check_request_numbers
+
+        check_mcmc_budget(request)   # e.g. seed -12345 (no uint64 result seed) is refused here
+        check_request_numbers(request)
+        for what, value in (("library_path", request.library_path), ("save_library_path", request.save_library_path)):
+            if value:
+                check_path(value, what)
+        if request.save_library_path:   # writable, checked before sampling
+            from lfd_data.atomic import check_output_file
+
+            check_output_file(request.save_library_path, overwrite=True, what="skill library")
         p = {n: self.get_parameter(n).value for n in _PARAMS}
         return config_from_parameters(
             {n: p[n] for n in MODEL_PARAMETERS},

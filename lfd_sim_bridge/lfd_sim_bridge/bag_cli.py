@@ -45,6 +45,8 @@ def info(path: pathlib.Path) -> int:
     from lfd_data import DataError, bags
 
     try:
+        if not path.exists():
+            raise DataError(f"bag {path} does not exist")
         custom = bags.bag_custom_data(path)
         reader = bags._open_reader(path)
     except DataError as exc:

@@ -103,6 +103,8 @@ def trajectory_arrays(msg: JointTrajectory, arm_joints: list[str]) -> tuple[np.n
     return times, q
 
 
+MAX_TEACHER_SPEED = 10.0   # the scripted teacher's fastest speed factor (its motions stay within joint limits)
+
 CLOSED_LOOP_TASKS = ("table_assembly",)   # teachers planning each motion after the previous one
 
 
@@ -339,6 +341,9 @@ class SimBridgeNode(Node):
             response.message = f"cannot reset while busy with {holder}; call /lfd/stop first"
             return response
         try:
+            from lfd_data.checks import check_request_numbers
+
+            check_request_numbers(request)   # a NaN pose never reaches the simulator
             base = load_scene(request.scene) if request.scene else self.scene   # default object poses
             scene = base
             if request.objects:
@@ -367,9 +372,12 @@ class SimBridgeNode(Node):
         try:
             from lfd_sim_bridge.teacher import scripted_demonstration
 
-            seed = int(request.seed) if request.seed else self.seed
+            from lfd_data.checks import check_number, check_request_numbers, check_seed
+
+            check_request_numbers(request)
+            seed = check_seed(request.seed, default_marker=None) if request.seed else self.seed
             rng = np.random.default_rng(seed)
-            speed = float(request.speed) if request.speed > 0 else 1.0
+            speed = check_number(request.speed, "speed", maximum=MAX_TEACHER_SPEED) if request.speed > 0 else 1.0
             if request.task_name in CLOSED_LOOP_TASKS:
                 return self._run_closed_loop_teacher(request, response, rng, seed, speed, stop)
             with self._lock:

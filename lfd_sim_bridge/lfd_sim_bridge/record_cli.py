@@ -69,6 +69,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "no scene reset, teacher from_current_state, recorded as a correction (usually with --attach)")
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Everything given on the command line, before any process starts (DataError, one line):
+    numbers in range, a safe bag-name prefix, an output folder that can be written."""
+    from lfd_data import DataError
+    from lfd_data.atomic import check_output_dir
+    from lfd_data.checks import check_count, check_name, check_number, check_seed
+
+    check_number(args.speed, "--speed", minimum=0.0, maximum=10.0, strict_minimum=True)
+    check_seed(args.seed, "--seed", default_marker=None)
+    check_count(args.repeat, "--repeat", 1, 1000)
+    check_count(args.index_start, "--index-start", 0, 10**6)
+    check_number(args.timeout, "--timeout (s)", minimum=0.0, strict_minimum=True)
+    check_number(args.raw_joint_state_hz, "--raw-joint-state-hz", minimum=0.0, maximum=1000.0, strict_minimum=True)
+    if args.real_time_factor is not None:
+        check_number(args.real_time_factor, "--real-time-factor", minimum=0.0, maximum=100.0)
+    if args.domain_id is not None:
+        check_count(args.domain_id, "--domain-id", 0, 232)
+    if args.prefix:
+        check_name(args.prefix, "--prefix")
+    if args.configurations.isdigit():
+        check_count(int(args.configurations), "--configurations (a number of jittered configurations)", 1, 1000)
+    if any(not x.strip().isdigit() for x in args.select.split(",") if x.strip()):
+        raise DataError(f"--select {args.select!r}: give comma-separated configuration numbers, e.g. 1,3")
+    check_output_dir(args.out, overwrite=True, what="bag folder")   # bags are added; an existing one is never replaced
+
+
 def jittered_configurations(scene, n: int, seed: int) -> list[dict]:
     """N configurations: each free object's default pose moved by up to +-4 cm and turned by up
     to +-15 degrees (objects attached to another move with it)."""
@@ -158,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
         print("lfd record: --configurations is required (unless --correction)", file=sys.stderr)
         return 2
     try:
+        check_arguments(args)
         scene = load_scene(scene_name)
         if args.correction:
             configs = [None]

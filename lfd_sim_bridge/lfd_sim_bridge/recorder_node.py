@@ -236,6 +236,16 @@ class DemoRecorderNode(Node):
     def _start(self, request: StartRecording.Request, response: StartRecording.Response):
         with self._lock:
             response.success = False
+            try:   # names that become paths, checked first: a safe demo id, no '..' in an explicit bag path
+                from lfd_data.checks import check_name, check_path
+
+                if request.demo_id:
+                    check_name(request.demo_id, "demo_id")
+                if request.bag_path:
+                    check_path(request.bag_path, "bag_path", name_last=True)
+            except DataError as exc:
+                response.message = str(exc)
+                return response
             if self._session is not None:
                 response.message = f"already recording {self._session['demo_id']!r} into {self._writer.path}; stop it first"
                 return response

@@ -1,0 +1,299 @@
+"""Bad inputs and faults, tried as a user would (issue 14: nothing lost, nothing silently wrong).
+
+Every case asserts what the user gets: one line naming the problem and a non-zero exit status
+(commands, called in-process through ``lfd``'s own ``main``), or ``success=False`` with a message
+(services and actions, over DDS, the node still alive afterwards); and that no file that existed
+before was changed. The node cases reuse one process per node for all their requests.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from lfd_data import DataError
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+PP = ROOT / "bags" / "pick_and_place"
+
+
+def lfd(capsys, *argv) -> tuple[int, str, str]:
+    """Run ``lfd ARGV...`` in-process; (exit status, stdout, stderr)."""
+    from lfd_executive.cli import main
+
+    capsys.readouterr()
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as exc:   # argparse's own refusals
+        rc = exc.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def snapshot(folder: pathlib.Path) -> dict[str, str]:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def one_line(err: str, *expected: str) -> str:
+    lines = [x for x in err.strip().splitlines() if x.strip()]
+    assert len(lines) == 1, err
+    for e in expected:
+        assert e in lines[0], (e, lines[0])
+    return lines[0]
+
+
+@pytest.fixture
+def work(tmp_path):
+    """A folder with an existing result, model, FSA output and a text file named .npz."""
+    (tmp_path / "seg.json").write_text('{"old": "result"}')
+    (tmp_path / "model").mkdir()
+    (tmp_path / "model" / "model.json").write_text('{"old": "model"}')
+    (tmp_path / "fsa").mkdir()
+    (tmp_path / "fsa" / "fsa.json").write_text("old fsa")
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("not lfd's")
+    (tmp_path / "text.npz").write_text("these are not arrays\n")
+    (tmp_path / "broken_seg.json").write_text('{"format": "lfd.segmentation", "demos": [{"name": 3}]')
+    (tmp_path / "a_file").write_text("x")
+    return tmp_path
+
+
+CLI_CASES = [
+    # (arguments, what the one line must say, exit status)
+    (["segment", PP, "--out", "{w}/missing/seg.json"], "folder {w}/missing does not exist", 2),
+    (["segment", PP, "--out", "{w}/seg.json"], "exists already (use --overwrite", 2),
+    (["segment", PP, "--out", "{w}/other"], "it is a folder", 2),
+    (["segment", PP, "--out", "{w}/new.json", "--plot", "{w}/seg.json"], "plot {w}/seg.json exists already", 2),
+    (["segment", PP, "--out", "{w}/a_file/seg.json"], "is not a folder", 2),
+    (["segment", PP, "--out", "{w}/new.json", "--jobs", "-2"], "jobs must be >= 0", 2),
+    (["segment", PP, "--out", "{w}/new.json", "--smoothing-radius", "-1"], "smoothing_radius must be >= 0", 2),
+    (["segment", PP, "--out", "{w}/new.json", "--chains", "0"], "chains and iterations must be >= 1", 2),
+    (["segment", PP, "--out", "{w}/new.json", "--seed", "-5"], "seed must lie in 0 ..", 2),
+    (["segment", "{w}/text.npz", "--out", "{w}/new.json"], "is not a NumPy .npz archive", 2),
+    (["segment", "{w}/nothing.npz", "--out", "{w}/new.json"], "no such file", 2),
+    (["learn", PP, "--out", "{w}/model"], "already holds a model", 1),
+    (["learn", PP, "--out", "{w}/other"], "is not empty and holds no model", 1),
+    (["learn", PP, "--out", "{w}/a_file"], "it is a file, not a folder", 1),
+    (["learn", PP, "--out", "{w}/m2", "--jobs", "-2"], "jobs must be >= 0", 1),
+    (["learn", PP, "--out", "{w}/m2", "--chains", "0"], "chains and iterations must be >= 1", 1),
+    (["learn", PP, "--out", "{w}/m2", "--frame-threshold", "-0.1"], "--frame-threshold (m) must be >= 0", 1),
+    (["frames", PP, "-s", "{w}/broken_seg.json", "-o", "{w}/f.json"], "segmentation file is not valid JSON", 1),
+    (["frames", PP, "-s", "{w}/broken_seg.json", "-o", "{w}/seg.json"], "output {w}/seg.json exists already", 1),
+    (["frames", PP, "-s", "{w}/seg.json", "-o", "{w}/seg.json", "--overwrite"], "is the input segmentation", 1),
+    (["frames", PP, "-s", "{w}/broken_seg.json", "-o", "{w}/f.json", "--distance-threshold", "nan"],
+     "--distance-threshold (m) must be a finite number", 1),
+    (["fsa", PP, "-s", "{w}/broken_seg.json", "-o", "{w}/fsa"], "FSA file {w}/fsa/fsa.json exists already", 1),
+    (["fsa", PP, "-s", "{w}/broken_seg.json", "-o", "{w}/fsa2"], "segmentation file is not valid JSON", 1),
+    (["fsa", PP, "-s", "{w}/broken_seg.json", "-o", "{w}/a_file"], "it is a file, not a folder", 1),
+    (["demo", "--out", "{w}/d", "--chains", "0"], "--chains must lie in 1 .. 1000", 1),
+    (["demo", "--out", "{w}/d", "--timeout", "0"], "--timeout (s) must be > 0", 1),
+    (["demo", "--out", "{w}/a_file"], "it is a file, not a folder", 1),
+    (["demo", "--out", "{w}/d", "--model", "{w}/other"], "holds no model", 1),
+    (["record", "--task", "pick_and_place", "--configurations", "2", "--out", "{w}/r", "--repeat", "0"],
+     "--repeat must lie in 1 .. 1000", 2),
+    (["record", "--task", "pick_and_place", "--configurations", "2", "--out", "{w}/r", "--prefix", "../x"],
+     "--prefix '../x' is not a safe name", 2),
+    (["record", "--task", "pick_and_place", "--configurations", "2", "--out", "{w}/r", "--speed", "inf"],
+     "--speed must be a finite number", 2),
+    (["record", "--task", "pick_and_place", "--configurations", "0", "--out", "{w}/r"],
+     "--configurations (a number of jittered configurations) must lie in 1 ..", 2),
+    (["bag", "info", "{w}/nothing"], "does not exist", 1),
+    (["bag", "repair", "{w}/other"], "holds no .mcap file", 1),
+]
+
+
+@pytest.mark.parametrize("argv, message, status", CLI_CASES, ids=[" ".join(map(str, c[0][:1] + c[0][-2:])) for c in CLI_CASES])
+def test_commands_refuse_bad_input_with_one_line_before_any_work(work, capsys, argv, message, status):
+    before = snapshot(work)
+    rc, out, err = lfd(capsys, *[str(a).format(w=work) for a in argv])
+    one_line(err, message.format(w=work))
+    assert rc == status
+    assert snapshot(work) == before                # nothing that existed was changed, nothing written
+    assert not [p for p in work.rglob(".*") if p.name.startswith(".")]   # no temporary files left
+
+
+CONFIGURATIONS = {
+    "off_table": ("configurations:\n  - {red_block: {position: [0.2, 0.1]}}\n", "is off the table"),
+    "overlapping": ("configurations:\n  - {red_block: {position: [0.6, 0.1]}, green_block: {position: [0.61, 0.1]}}\n",
+                    "overlap"),
+    "below_table": ("configurations:\n  - {red_block: {position: [0.6, 0.2, 0.70], yaw_deg: 0}}\n",
+                    "below the table top"),
+    "empty": ("configurations: []\n", "the list 'configurations' is empty"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CONFIGURATIONS))
+def test_demo_and_record_refuse_configurations_a_table_cannot_hold(work, capsys, case):
+    text, message = CONFIGURATIONS[case]
+    cfg = work / f"{case}.yaml"
+    cfg.write_text("scene: pick_and_place\n" + text)
+    before = snapshot(work)
+    rc, _, err = lfd(capsys, "demo", "--out", work / "d", "--configurations", cfg)
+    one_line(err, message)
+    assert rc == 1 and snapshot(work) == before
+    rc, _, err = lfd(capsys, "record", "--task", "pick_and_place", "--configurations", cfg, "--out", work / "r")
+    one_line(err, message)
+    assert rc == 2 and not (work / "r").exists()
+
+
+def test_an_existing_output_is_replaced_only_with_overwrite_and_atomically(work, capsys, monkeypatch):
+    """--overwrite replaces; a write that fails half-way (full disk, injected) leaves the old
+    file as it was, says so in one line, and leaves no temporary file behind."""
+    from lfd_data import Segmentation, atomic
+
+    seg = Segmentation([], 0, 0.0, 0, 0, [], {})
+    target = work / "seg.json"
+
+    def full_disk(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(atomic.os, "fsync", full_disk)
+    with pytest.raises(DataError, match=r"cannot write .*seg.json: No space left on device \(the old file is unchanged\)"):
+        seg.save(str(target))
+    assert target.read_text() == '{"old": "result"}'
+    assert sorted(p.name for p in work.iterdir() if p.name.startswith(".")) == []
+    monkeypatch.undo()
+    seg.save(str(target))
+    assert Segmentation.load(str(target)).num_motion_categories == 0
+
+
+def test_a_model_folder_is_swapped_in_only_when_complete(work, monkeypatch):
+    """A failure while writing a model (here: its FSA picture) leaves the old model folder as it
+    was and no half-written folder beside it; a complete write replaces it."""
+    from lfd_data import atomic
+
+    old = snapshot(work / "model")
+    with pytest.raises(DataError, match="disk full"):
+        with atomic.directory_aside(work / "model") as staged:
+            (staged / "model.json").write_text("new")
+            raise DataError("disk full")
+    assert snapshot(work / "model") == old
+    assert [p.name for p in work.iterdir() if p.name.startswith(".")] == []
+    with atomic.directory_aside(work / "model") as staged:
+        (staged / "model.json").write_text("new")
+    assert (work / "model" / "model.json").read_text() == "new"
+    assert [p.name for p in work.iterdir() if p.name.startswith(".")] == []
+
+
+def test_names_that_become_paths_are_checked():
+    from lfd_data.checks import check_name, check_path
+
+    for bad in ("../../../elsewhere/x", "a/b", "..", ".hidden", "", "x" * 200, "a\x00b", "é"):
+        with pytest.raises(DataError, match="is not a safe name"):
+            check_name(bad, "demo_id")
+    assert check_name("pp_01.v2-a") == "pp_01.v2-a"
+    with pytest.raises(DataError, match="must not contain '..'"):
+        check_path("/tmp/../etc/x", "bag_path")
+    with pytest.raises(DataError, match="the last part of bag_path"):
+        check_path("/tmp/bags/x y", "bag_path", name_last=True)
+
+
+def test_ctrl_c_and_a_closed_pipe_end_commands_quietly():
+    from lfd_executive.cli import run_command
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    def disk_full(args):
+        raise OSError(28, "No space left on device", "/x/seg.json")
+
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert run_command("lfd learn", interrupted, None) == 130
+        assert run_command("lfd segment", disk_full, None) == 1
+    assert err.getvalue().split("\n")[1:] == ["lfd learn: interrupted", "lfd segment: No space left on device: /x/seg.json", ""]
+    # `lfd bag info | head -1`: the rest of the output goes nowhere, no traceback, status of a pipe
+    proc = subprocess.run(f"{ROOT / '.venv' / 'bin' / 'lfd'} bag info {PP / 'pp_01'} | head -1", shell=True,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.stdout.startswith("bag:") and proc.stderr == "", proc.stderr
+
+
+# -- services and actions over DDS --------------------------------------------------------------
+INT_LIMITS = {"int8": (-2**7, 2**7 - 1), "int16": (-2**15, 2**15 - 1), "int32": (-2**31, 2**31 - 1),
+              "int64": (-2**63, 2**63 - 1), "uint8": (0, 255), "uint16": (0, 2**16 - 1), "uint32": (0, 2**32 - 1),
+              "uint64": (0, 2**64 - 1), "octet": (0, 255), "byte": (0, 255)}
+
+
+def extremes(request_type):
+    """(field, value) for every numeric field of ``request_type``: negative, zero and huge."""
+    out = []
+    for name, ftype in request_type.get_fields_and_field_types().items():
+        if ftype in INT_LIMITS:
+            lo, hi = INT_LIMITS[ftype]
+            out += [(name, v) for v in sorted({lo, -12345 if lo < 0 else 0, 0, hi}) if lo <= v <= hi]
+        elif ftype in ("double", "float"):
+            out += [(name, v) for v in (-1e300, -1.0, 0.0, 1e300, math.inf, -math.inf, math.nan)]
+    return out
+
+
+NODES = [  # package, executable, parameters, services it serves (the actions reuse their checks)
+    ("lfd_segmentation", "segmentation_node", {}, ["SegmentDemonstrations:/lfd/segment"]),
+    ("lfd_frames", "frame_detection_node", {}, ["DetectFrames:/lfd/detect_frames"]),
+    ("lfd_fsa", "fsa_node", {}, ["BuildFsa:/lfd/build_fsa", "ClassifyNextNode:/lfd/classify_next_node"]),
+    ("lfd_executive", "dmp_planner_node", {}, ["LearnDmp:/lfd/learn_dmp", "PlanDmp:/lfd/plan_dmp"]),
+    ("lfd_executive", "learning_node", {"stage_wait_timeout": 0.5}, ["LearnTask:/lfd/learn_task"]),
+    ("lfd_executive", "executive_node", {}, ["Replay:/lfd/replay", "LearnTask:/lfd/relearn"]),
+    ("lfd_sim_bridge", "demo_recorder_node", {}, ["StartRecording:/lfd/start_recording"]),
+    ("lfd_sim_bridge", "sim_bridge_node", {"fiducial_noise": False, "real_time_factor": 1.0}, ["RunTeacher:/lfd/run_teacher"]),
+]
+
+
+@pytest.mark.integration
+def test_every_service_survives_every_numeric_field_at_its_extremes(ros_node, start_node, tmp_path):
+    """Every numeric request field at negative / zero / huge / non-finite values: an answer
+    (refused with a message, or a harmless success), never a dead node; then the seed of the
+    issue (-12345, which killed segmentation_node) and a path-traversing demo id are refused."""
+    import lfd_msgs.srv as srv
+
+    from harness import call_service
+
+    procs = []
+    for pkg, exe, params, _ in NODES:
+        extra = {"bag_dir": str(tmp_path / "bags")} if exe == "demo_recorder_node" else {}
+        procs.append(start_node(pkg, exe, parameters={**params, **extra}))
+    for p, (_, _, _, services) in zip(procs, NODES):
+        p.wait_for(ros_node, services=[s.split(":")[1] for s in services], timeout=60)
+    answered = 0
+    for p, (_, exe, _, services) in zip(procs, NODES):
+        for spec in services:
+            type_name, name = spec.split(":")
+            srv_type = getattr(srv, type_name)
+            client = ros_node.create_client(srv_type, name)
+            for field, value in extremes(srv_type.Request):
+                req = srv_type.Request()
+                setattr(req, field, value)
+                res = call_service(ros_node, client, req, timeout=30)
+                assert isinstance(res.message, str) and res.message, (name, field, value)
+                if isinstance(value, float) and not math.isfinite(value):
+                    assert not res.success and "finite" in res.message, (name, field, value, res.message)
+                answered += 1
+            assert p.alive(), f"{exe} died on {name}:\n{p.output()[-3000:]}"
+    assert answered > 60
+    seg = ros_node.create_client(srv.SegmentDemonstrations, "/lfd/segment")
+    res = call_service(ros_node, seg, srv.SegmentDemonstrations.Request(bag_paths=[str(PP)], seed=-12345), 30)
+    assert not res.success and "seed must lie in 0 .. 9223372036854775807 or -1" in res.message
+    res = call_service(ros_node, seg, srv.SegmentDemonstrations.Request(bag_paths=[str(PP)], chains=1, iterations=2**32 - 1), 30)
+    assert not res.success and "iterations must lie in 1 .. 1000000" in res.message
+    rec = ros_node.create_client(srv.StartRecording, "/lfd/start_recording")
+    res = call_service(ros_node, rec, srv.StartRecording.Request(demo_id="../../../elsewhere/x"), 30)
+    assert not res.success and "demo_id '../../../elsewhere/x' is not a safe name" in res.message
+    call_service(ros_node, ros_node.create_client(srv.StopRecording, "/lfd/stop_recording"), srv.StopRecording.Request(), 30)
+    assert not (tmp_path.parent / "elsewhere").exists() and not (tmp_path / "elsewhere").exists()
+    replay = ros_node.create_client(srv.Replay, "/lfd/replay")
+    res = call_service(ros_node, replay, srv.Replay.Request(model_dir=str(tmp_path / "no_model"), method="wrong"), 30)
+    assert not res.success and "unknown method 'wrong'" in res.message
+    assert all(p.alive() for p in procs)
+    for p in procs:   # all at once (the fixture then finds them stopped)
+        os.killpg(p.proc.pid, signal.SIGINT)
+    for p in procs:
+        p.proc.wait(15)
