@@ -199,9 +199,9 @@ def test_round_trip_dict():
         a = dmp.plan(poses[0], grip[0], poses[-1], grip[-1])
         b = back.plan(poses[0], grip[0], poses[-1], grip[-1])
         assert np.array_equal(a.poses, b.poses) and a.at_goal == b.at_goal
-    with pytest.raises(DataError):
+    with pytest.raises(DataError, match="not a Cartesian DMP \\(format 'something else'\\)"):
         CartesianDmp.from_dict({"format": "something else"})
-    with pytest.raises(DataError):
+    with pytest.raises(DataError, match="version 99 is not supported"):
         CartesianDmp.from_dict({**dmp.to_dict(), "version": 99})
 
 

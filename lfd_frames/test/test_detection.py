@@ -201,7 +201,7 @@ def test_shift_goal_keeps_6dof_offset():
     assert abs(np.linalg.norm(shifted[3:]) - 1) < 1e-12
     assert np.allclose(shift_goal(goal, "torso", demo_frame, current), goal)
     assert np.allclose(shift_goal(goal, "none"), goal)
-    with pytest.raises(DataError):
+    with pytest.raises(DataError, match="frame 'red_block' needs both its pose in the demonstration and its current pose"):
         shift_goal(goal, "red_block", demo_frame, None)
     with pytest.raises(DataError, match="NaN"):
         shift_goal(goal, "red_block", demo_frame, np.full(7, np.nan))

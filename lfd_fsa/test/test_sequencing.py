@@ -43,7 +43,7 @@ def test_scaler_standardises_with_a_floor():
     assert s.scale[1] == pytest.approx(0.02)
     assert s.scale[3] == pytest.approx(0.05) and s.scale[14] == pytest.approx(0.01)
     assert feature_floors(23).shape == (23,)
-    with pytest.raises(DataError):
+    with pytest.raises(DataError, match="a feature vector has 20 numbers; expected 16 \\+ 7 per task object"):
         feature_floors(20)
 
 

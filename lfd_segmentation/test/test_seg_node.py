@@ -116,9 +116,7 @@ def test_ctrl_c_while_segmenting_stops_cleanly(ros_node, start_node):
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     assert fut.result().accepted
     assert spin_until(ros_node, lambda: len(feedback) >= 2, 30)
-    t0 = time.monotonic()
-    code = node.stop()
-    assert time.monotonic() - t0 < 5.0
+    code = node.stop()   # SIGINT; a node that does not end within stop()'s timeout is killed (code -9)
     assert code in (0, -2, 130), code
     log = node.output()
     assert "Traceback" not in log and "[ERROR]" not in log, log

@@ -131,7 +131,7 @@ def test_sensor_noise_is_seeded_and_jitters_detections():
 def test_bad_images():
     det = FiducialDetector(np.eye(3), {1: 0.03})
     assert det.detect(np.zeros((48, 64, 3), np.uint8), np.array([0, 0, 0, 0, 0, 0, 1.0])) == []
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="expected an 8-bit RGB or grey image, got float32"):
         det.detect(np.zeros((48, 64, 3), np.float32), np.array([0, 0, 0, 0, 0, 0, 1.0]))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="K must be 3x3"):
         FiducialDetector(np.eye(2), {1: 0.03})

@@ -111,11 +111,11 @@ def test_ik_trajectory_is_smooth_and_wraps_continuous_joints(kin):
 
 
 def test_bad_input_raises_clear_errors(kin):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="fk needs finite joint angles of shape \\(7,\\) or \\(N, 7\\), got \\(6,\\)"):
         kin.fk(0, np.zeros(6))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="IK target must be a finite pose"):
         kin.ik(0, np.array([np.nan] * 7), np.zeros(7))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="ik_trajectory needs poses of shape \\(N, 7\\), got \\(0, 7\\)"):
         kin.ik_trajectory(0, np.zeros((0, 7)), np.zeros(7))
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(FileNotFoundError, match="cannot read URDF /nonexistent/pr2.urdf"):
         Pr2Kinematics("/nonexistent/pr2.urdf")

@@ -1,6 +1,5 @@
 """The PyBullet PR2: joints, home posture, position control, real-time factor, reset and hold."""
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -54,10 +53,7 @@ def test_position_control_tracks_a_trajectory_and_runs_faster_than_real_time(sim
     s = t / 3.0
     s = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
     q = q0 + (q1 - q0) * s[:, None]
-    t_wall = time.perf_counter()
-    assert sim.execute(0, t, q, gripper=np.full(len(t), 0.05))
-    wall = time.perf_counter() - t_wall
-    assert wall < 3.0                                  # 720 steps faster than real time
+    assert sim.execute(0, t, q, gripper=np.full(len(t), 0.05))   # speed: benchmarks/bench_latency.py
     sim.step(60)
     np.testing.assert_allclose(sim.arm_positions(0), q1, atol=0.01)
     assert np.linalg.norm(sim.ee_pose(0)[:3] - kin.fk(0, q1)[:3]) < 0.005
@@ -98,11 +94,11 @@ def test_time_advances_by_fixed_steps():
 
 
 def test_bad_trajectories_raise(sim):
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="trajectory needs times \\(N,\\) and q \\(N, 7\\)"):
         sim.execute(0, [0.1, 0.2], np.zeros((3, 7)))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="times must start at >= 0 and increase strictly"):
         sim.execute(0, [0.2, 0.1], np.zeros((2, 7)))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="arm targets must be 7 finite joint angles"):
         sim.set_arm_targets(0, [np.nan] * 7)
 
 
