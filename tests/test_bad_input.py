@@ -297,3 +297,35 @@ def test_every_service_survives_every_numeric_field_at_its_extremes(ros_node, st
         os.killpg(p.proc.pid, signal.SIGINT)
     for p in procs:
         p.proc.wait(15)
+
+
+def test_lfd_record_stops_waiting_when_a_node_dies(ros_node):
+    """`lfd record` waits on a service answer only while its nodes live: a dead node (or the
+    recorder's fault) ends the wait at once with the reason, not after the service time-out."""
+    from rclpy.task import Future
+
+    from lfd_sim_bridge.record_cli import RecordingFault, _call
+
+    class NeverAnswers:
+        srv_name = "/lfd/run_teacher"
+
+        def wait_for_service(self, timeout_sec):
+            return True
+
+        def call_async(self, request):
+            return Future()
+
+    calls = []
+
+    def watch():
+        calls.append(1)
+        return "sim_bridge_node died (exit status -9)" if len(calls) > 3 else None
+
+    import time
+
+    t0 = time.monotonic()
+    with pytest.raises(RecordingFault, match=r"sim_bridge_node died \(exit status -9\)"):
+        _call(ros_node, NeverAnswers(), None, timeout=600, watch=watch)
+    assert time.monotonic() - t0 < 60   # (the answer would have been waited for 600 s)
+    with pytest.raises(RuntimeError, match="did not answer within 0 s"):
+        _call(ros_node, NeverAnswers(), None, timeout=0.2, watch=lambda: None)

@@ -42,6 +42,7 @@ BAG_VERSION = 9
 STATE_KEY = "lfd.state"          # custom_data key: "recording" while a journal is open, "complete" when closed
 STATE_RECORDING = "recording"
 STATE_COMPLETE = "complete"
+INTERRUPTED_KEY = "lfd.interrupted"   # custom_data: why a recording was cut short (the robot went silent, a write failed)
 
 _PRIMITIVE_DTYPES = {
     "double": np.float64, "float64": np.float64, "float": np.float32, "float32": np.float32,

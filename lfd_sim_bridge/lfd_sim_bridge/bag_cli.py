@@ -98,7 +98,11 @@ def check(paths) -> int:
     ids: dict[str, pathlib.Path] = {}
     for p in _bag_folders(paths):
         try:
-            state = bags.bag_custom_data(p).get(bags.STATE_KEY, bags.STATE_COMPLETE)
+            custom = bags.bag_custom_data(p)
+            state = custom.get(bags.STATE_KEY, bags.STATE_COMPLETE)
+            if custom.get(bags.INTERRUPTED_KEY):
+                raise DataError(f"the recording was interrupted: {custom[bags.INTERRUPTED_KEY]} (the demonstration is "
+                                f"incomplete; record it again)")
             if state != bags.STATE_COMPLETE:
                 raise DataError(f"recording was not closed (state {state!r}); run `lfd bag repair {p}`")
             n = sum(1 for _ in bags.iter_messages(p))  # decodes every message

@@ -164,6 +164,10 @@ class SimBridgeNode(Node):
                                      callback_group=commands)
         self.create_service(Trigger, "/lfd/stop", self._on_stop, callback_group=control)
         self.create_service(ResetScene, "/lfd/reset_scene", self._on_reset, callback_group=commands)
+        # the recorder's latched status: no scene reset under a recording (it would move the objects mid-demonstration)
+        self._recorder: dict = {}
+        self.create_subscription(String, "/lfd/recorder/status", self._on_recorder_status,
+                                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL), callback_group=commands)
         self.create_service(RunTeacher, "/lfd/run_teacher", self._on_run_teacher, callback_group=long_running)
         self._action = ActionServer(self, ExecuteTrajectory, "/lfd/execute_trajectory", self._execute_goal,
                                     goal_callback=self._accept_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
@@ -334,8 +338,18 @@ class SimBridgeNode(Node):
         self.get_logger().info(response.message)
         return response
 
+    def _on_recorder_status(self, msg: String) -> None:
+        try:
+            self._recorder = dict(json.loads(msg.data))
+        except (ValueError, TypeError):
+            self._recorder = {}
+
     def _on_reset(self, request: ResetScene.Request, response: ResetScene.Response):
         response.success = False
+        if self._recorder.get("state") == "recording":
+            response.message = (f"reset refused: the recorder is recording {self._recorder.get('demo_id')!r}; "
+                                f"stop the recording first (/lfd/stop_recording)")
+            return response
         holder = self._claim("reset")
         if holder is not None:
             response.message = f"cannot reset while busy with {holder}; call /lfd/stop first"
@@ -435,6 +449,7 @@ class SimBridgeNode(Node):
             motions = table_assembly_motions(self.sim, rng, variant=request.variant, speed=speed,
                                              from_current_state=bool(request.from_current_state))
         n, arm = 0, 0
+        phases = {"task_name": request.task_name, "variant": request.variant, "seed": seed, "speed": speed, "motions": []}
         while True:
             with self._lock:
                 m = next(motions, None)
@@ -444,6 +459,9 @@ class SimBridgeNode(Node):
                 self._teacher_arm = arm
                 self.arm_pub.publish(UInt8(data=arm))
                 self.sim.set_trajectory(arm, m.times - m.times[0], m.q, m.gripper)
+                phases["motions"].append({"arm": arm, "start_ns": int(round(self.sim.time * 1e9)),
+                                          "steps": [[s, a - float(m.times[0]), b - float(m.times[0])] for s, a, b in m.steps]})
+                self.phases_pub.publish(String(data=json.dumps(phases)))
             n += 1
             self._sequence += 1
             self._status(arm, ExecutionStatus.EXECUTING, f"teacher motion {n}")

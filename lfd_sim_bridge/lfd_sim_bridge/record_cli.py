@@ -128,11 +128,25 @@ def _executable(name: str) -> str:
 _READY: set = set()
 
 
-def _call(node, client, request, timeout: float):
+class RecordingFault(RuntimeError):
+    """A node of the graph died, or the recorder interrupted the recording (``watch`` said why)."""
+
+
+def _call(node, client, request, timeout: float, watch=None):
+    """Call a service; ``watch()`` (a reason or None), checked while waiting, ends the wait at once
+    with :class:`RecordingFault` (a dead node is not waited for until a service time-out)."""
     import rclpy
 
-    if not client.wait_for_service(timeout_sec=30.0):
-        raise RuntimeError(f"service {client.srv_name} is not available")
+    def check() -> None:
+        why = watch() if watch is not None else None
+        if why:
+            raise RecordingFault(why)
+
+    end = time.monotonic() + 30.0
+    while not client.wait_for_service(timeout_sec=0.5):
+        check()
+        if time.monotonic() > end:
+            raise RuntimeError(f"service {client.srv_name} is not available")
     if id(client) not in _READY:
         # A request sent the moment a service appears can lose its reply (the server has not yet
         # matched this client's reply reader): let discovery finish both ways first.
@@ -141,10 +155,31 @@ def _call(node, client, request, timeout: float):
             rclpy.spin_once(node, timeout_sec=0.05)
         _READY.add(id(client))
     fut = client.call_async(request)
-    rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
-    if not fut.done():
-        raise RuntimeError(f"service {client.srv_name} did not answer within {timeout:.0f} s")
+    end = time.monotonic() + timeout
+    while not fut.done():
+        rclpy.spin_once(node, timeout_sec=0.1)
+        check()
+        if time.monotonic() > end:
+            raise RuntimeError(f"service {client.srv_name} did not answer within {timeout:.0f} s")
     return fut.result()
+
+
+def _stop_after_fault(node, names, procs, halt, stop_rec) -> str:
+    """After a fault during a teacher run: stop the robot and the recording where the nodes are
+    still alive; returns what the recorder answered."""
+    from lfd_msgs.srv import StopRecording
+    from std_srvs.srv import Trigger
+
+    alive = {exe for (p, _), exe in zip(procs, names) if p.poll() is None} if procs else {"sim_bridge_node", "demo_recorder_node"}
+    message = "the recorder is gone: its bag is as it was left on disk (`lfd bag repair` completes it)"
+    try:
+        if "sim_bridge_node" in alive:
+            _call(node, halt, Trigger.Request(), 10)
+        if "demo_recorder_node" in alive:
+            message = _call(node, stop_rec, StopRecording.Request(), 60).message
+    except RuntimeError as exc:
+        message = f"stopping failed: {exc}"
+    return message
 
 
 def _save_phases(bag_path: str, demo_id: str, args, seed: int, published: list[str]) -> None:
@@ -239,6 +274,9 @@ def run(args: argparse.Namespace) -> int:
             cmd += ["-p", f"{key}:={v}"]
         log = open(logs / f"{exe}.log", "w")
         procs.append((subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True), log))
+        names.append(exe)
+
+    names: list[str] = []
 
     import signal
 
@@ -264,18 +302,44 @@ def run(args: argparse.Namespace) -> int:
     teacher_phases: list = []
     node.create_subscription(String, "/lfd/teacher_phases", lambda m: teacher_phases.append(m.data),
                              QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    import json
+
+    recorder: dict = {}   # the recorder's latched status (lfd_sim_bridge.recorder_node.STATUS_TOPIC)
+
+    def on_status(m) -> None:
+        recorder.clear()
+        recorder.update(json.loads(m.data))
+
+    node.create_subscription(String, "/lfd/recorder/status", on_status,
+                             QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    recording: list[str] = []   # the demo id this command is recording now
+
+    def watch() -> str | None:
+        for (p, _), exe in zip(procs, names):
+            if p.poll() is not None:
+                return f"{exe} died (exit status {p.returncode}; its log: {logs / (exe + '.log')})"
+        if recording and recorder.get("demo_id") == recording[0] and recorder.get("fault"):
+            return f"the recorder interrupted the recording: {recorder['fault']}"
+        return None
+
     code = 0
     try:
         reset = node.create_client(ResetScene, "/lfd/reset_scene")
         teach = node.create_client(RunTeacher, "/lfd/run_teacher")
         start_rec = node.create_client(StartRecording, "/lfd/start_recording")
         stop_rec = node.create_client(StopRecording, "/lfd/stop_recording")
+        from std_srvs.srv import Trigger
+
+        halt = node.create_client(Trigger, "/lfd/stop")
         for i, (demo_id, k, config) in enumerate(plan):
             t_wall = time.monotonic()
+            if recorder.get("state") == "recording":   # someone else's recording: touch nothing
+                raise RuntimeError(f"{demo_id}: the recorder is recording {recorder.get('demo_id')!r} into "
+                                   f"{recorder.get('bag_path')} for another caller; not resetting the scene under it")
             if config is not None:
                 configured = scene.with_object_poses(config)
                 objs = [SceneObject(object_id=oid, pose=pose_to_msg(configured.object(oid).pose)) for oid in config]
-                r = _call(node, reset, ResetScene.Request(scene="", objects=objs), 60)
+                r = _call(node, reset, ResetScene.Request(scene="", objects=objs), 60, watch)
                 if not r.success:
                     raise RuntimeError(f"{demo_id}: reset failed: {r.message}")
                 time.sleep(1.0)  # objects settle; fiducials of the new configuration arrive
@@ -290,7 +354,7 @@ def run(args: argparse.Namespace) -> int:
                                          is_correction=bool(args.correction or args.correction_after))
             deadline = time.monotonic() + 120
             while True:
-                r = _call(node, start_rec, req, 30)
+                r = _call(node, start_rec, req, 30, watch)
                 if r.success or "have not been seen" not in r.message and "no /joint_states" not in r.message:
                     break
                 if time.monotonic() > deadline:
@@ -300,10 +364,15 @@ def run(args: argparse.Namespace) -> int:
                 raise RuntimeError(f"{demo_id}: {r.message}")
             seed = args.seed + args.index_start - 1 + i
             teacher_phases.clear()
-            t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed, seed=seed,
-                                                      from_current_state=bool(args.correction or args.correction_after)),
-                      args.timeout)
-            s = _call(node, stop_rec, StopRecording.Request(), 120)
+            recording[:] = [demo_id]
+            try:
+                t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed,
+                                                          seed=seed, from_current_state=bool(args.correction or args.correction_after)),
+                          args.timeout, watch)
+            except RecordingFault as fault:   # stop the robot, keep what was recorded, say what happened
+                raise RuntimeError(f"{demo_id}: {fault}; {_stop_after_fault(node, names, procs, halt, stop_rec)}") from None
+            recording.clear()
+            s = _call(node, stop_rec, StopRecording.Request(), 120, watch)
             if not t.success:
                 raise RuntimeError(f"{demo_id}: teacher failed: {t.message} (the partial bag is kept: {s.bag_path})")
             if not s.success:

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import bisect
 import collections
+import json
 import pathlib
 import re
 import sys
@@ -52,10 +53,10 @@ import time
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt8
+from std_msgs.msg import String, UInt8
 
 from lfd_data import DataError, bags
 from lfd_data.conversions import time_from_msg
@@ -65,6 +66,7 @@ from lfd_msgs.srv import StartRecording, StopRecording
 from lfd_sim_bridge import recording as rec
 
 
+STATUS_TOPIC = "/lfd/recorder/status"   # std_msgs/String, JSON: {"state": "idle"|"recording", "demo_id", "bag_path", "fault"}
 DRAIN_IDLE_S = 3.0   # stop: give up draining when no joint state sent before the call arrived for this long
 FIDUCIAL_DRAIN_IDLE_S = 1.0   # the same for /fiducials (5-10 Hz; a robot may send none when it sees nothing)
 
@@ -78,6 +80,8 @@ class DemoRecorderNode(Node):
         self.required_objects = [str(x) for x in self.declare_parameter("required_objects", [""]).value if x]
         self.raw_joint_state_hz = float(self.declare_parameter("raw_joint_state_hz", 0.0).value)
         self.max_sighting_age = float(self.declare_parameter("max_sighting_age", 0.0).value)
+        # a recording whose robot sends no joint state for this long is interrupted (the driver died)
+        self.joint_state_timeout = float(self.declare_parameter("joint_state_timeout", 2.0).value)
         if not self.rate_hz > 0:
             raise DataError(f"parameter rate_hz must be positive, got {self.rate_hz}")
         if self.smoothing not in rec.SMOOTHING_METHODS:
@@ -104,17 +108,57 @@ class DemoRecorderNode(Node):
         self.create_subscription(UInt8, "/lfd/active_arm", self._on_active_arm, qos, callback_group=topics)
         self.create_service(StartRecording, "/lfd/start_recording", self._start, callback_group=services)
         self.create_service(StopRecording, "/lfd/stop_recording", self._stop, callback_group=services)
+        # what the recorder is doing, latched: idle / recording (demo id, bag) / the fault that interrupted it
+        self._status_pub = self.create_publisher(String, STATUS_TOPIC, QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._publish_status()
+        self.create_timer(0.5, self._watch_robot, callback_group=topics)
         self.get_logger().info(f"demo recorder ready: bags under {self.bag_dir}, {self.rate_hz:g} Hz, smoothing {self.smoothing}")
+
+    # -- faults -----------------------------------------------------------------------------
+    def _publish_status(self) -> None:
+        s = self._session
+        state = {"state": "idle"} if s is None else {"state": "recording", "demo_id": s["demo_id"], "bag_path": str(s["path"])}
+        if s is not None and s.get("fault"):
+            state["fault"] = s["fault"]
+        self._status_pub.publish(String(data=json.dumps(state)))
+
+    def _fault(self, reason: str) -> None:
+        """Interrupt the recording (lock held): keep what is on disk, mark the bag, stop writing,
+        and say so at once (log, STATUS_TOPIC); /lfd/stop_recording then answers success=False."""
+        s = self._session
+        if s is None or s.get("fault"):
+            return
+        s["fault"] = reason
+        for step in (lambda: self._writer.set_custom(bags.INTERRUPTED_KEY, reason), self._writer.flush):
+            try:
+                step()
+            except (DataError, OSError):
+                pass   # e.g. the disk is full: metadata.yaml keeps its last state, `lfd bag repair` rebuilds it
+        self.get_logger().error(f"recording {s['demo_id']!r} interrupted: {reason}; what was recorded is kept in {s['path']}")
+        self._publish_status()
+
+    def _watch_robot(self) -> None:
+        with self._lock:
+            s = self._session
+            if s is None or s.get("fault") or s.get("stop_wall_ns") is not None or self.joint_state_timeout <= 0:
+                return
+            if time.monotonic() - s["last_js_mono"] > self.joint_state_timeout:
+                self._fault(f"no /joint_states for {self.joint_state_timeout:g} s: the robot driver "
+                            f"(sim_bridge_node) stopped publishing")
 
     # -- raw topics -------------------------------------------------------------------------
     def _bag_write(self, topic: str, msg, t_ns: int) -> int:
-        """Write to the open bag now (bag time never decreases); returns the bag time used."""
+        """Write to the open bag now (bag time never decreases); returns the bag time used.
+        The first failure (a full disk) interrupts the recording (:meth:`_fault`); nothing more is written."""
         t = max(int(t_ns), self._last_bag_ns)
+        if self._session is not None and self._session.get("fault"):
+            return t
         try:
             self._writer.write(topic, msg, t)
             self._last_bag_ns = t
         except (DataError, OSError) as exc:
-            self.get_logger().error(f"cannot write {topic} to {self._writer.path}: {exc}")
+            self._fault(f"cannot write {topic} to {self._writer.path}: {exc}")
         return t
 
     def _after_stop(self, info, joint_state: bool = False) -> bool:
@@ -308,6 +352,7 @@ class DemoRecorderNode(Node):
             response.success, response.bag_path = True, str(path)
             response.message = f"recording {demo_id!r} into {path}"
             self.get_logger().info(response.message)
+            self._publish_status()
             return response
 
     async def _stop(self, request: StopRecording.Request, response: StopRecording.Response):
@@ -342,13 +387,13 @@ class DemoRecorderNode(Node):
         if session is None:
             response.message = "not recording"
             return response
-        while not session["drained"].wait(timeout=0.2):
+        while not session.get("fault") and not session["drained"].wait(timeout=0.2):   # (interrupted: nothing to wait for)
             with self._lock:
                 idle = time.monotonic() - session["last_js_mono"]
             if idle > DRAIN_IDLE_S:
                 break
         # The object poses sent before the call, queued separately, are taken too.
-        while not session["fiducials_drained"].wait(timeout=0.1):
+        while not session.get("fault") and not session["fiducials_drained"].wait(timeout=0.1):
             with self._lock:
                 idle = time.monotonic() - session.get("last_fid_mono", 0.0)
             if idle > FIDUCIAL_DRAIN_IDLE_S:
@@ -358,7 +403,12 @@ class DemoRecorderNode(Node):
             writer = self._writer
             self._session, self._writer = None, None
             end_ns = self._latest_js_ns if session["started"] else session["start_ns"]
+            self._publish_status()
         response.bag_path, response.demo_id = str(session["path"]), session["demo_id"]
+        fault = session.get("fault")
+        if fault:   # what was recorded until the fault is kept (marked lfd.interrupted); the answer says so
+            response.message = self._finish_interrupted(session, writer, end_ns, fault)
+            return response
         try:
             demo = rec.build_demonstration(
                 session["demo_id"], session["task"], session["joints"], session["fiducials"], session["arms"],
@@ -389,6 +439,27 @@ class DemoRecorderNode(Node):
             self.get_logger().warning(response.message)
         self.get_logger().info(response.message)
         return response
+
+    def _finish_interrupted(self, session: dict, writer, end_ns: int, fault: str) -> str:
+        """Close an interrupted recording with the demonstration of what it holds, if it can."""
+        try:
+            demo = rec.build_demonstration(
+                session["demo_id"], session["task"], session["joints"], session["fiducials"], session["arms"],
+                self.kinematics, start_ns=session["start_ns"], end_ns=min(end_ns, self._last_bag_ns or end_ns),
+                initial_arm=session["initial_arm"], object_ids=session["object_ids"], rate_hz=self.rate_hz,
+                smoothing=self.smoothing, is_correction=session["is_correction"], source_bag=str(session["path"]))
+            writer.write_demonstration(demo, timestamp_ns=self._last_bag_ns)
+            writer.close()
+            kept = f"its first {demo.num_steps} steps ({demo.duration:.1f} s) are kept"
+        except (DataError, OSError) as exc:
+            try:
+                writer.close(finalize=False, mark_complete=False)
+            except (DataError, OSError):
+                pass
+            kept = f"the raw topics recorded until then are kept ({exc}; run `lfd bag repair`)"
+        message = f"recording {session['demo_id']!r} interrupted: {fault}; {kept} in {session['path']}, marked interrupted"
+        self.get_logger().error(message)
+        return message
 
     def shutdown(self) -> None:
         """On SIGINT while recording: keep what was recorded, closed as a raw-only bag."""

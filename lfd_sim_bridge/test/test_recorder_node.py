@@ -452,3 +452,46 @@ def test_lfd_record_correction_continues_the_task_from_the_current_state(ros_nod
     assert np.hypot(*(red1[:2] - green1[:2])) < 0.03 and red1[2] > green1[2] + 0.03   # task completed
     red0 = d.object_poses[0, 0]
     assert np.hypot(*(red0[:2] - green1[:2])) > 0.05                                   # not placed at the start
+
+
+def test_a_robot_that_goes_silent_interrupts_the_recording_and_says_so(ros_node, start_node, tmp_path):
+    """The robot driver dies mid-recording (its joint states stop): the recorder says so at once on
+    /lfd/recorder/status (within its joint_state_timeout), keeps what it recorded, marks the bag
+    interrupted, /lfd/stop_recording answers success=False with the reason, and `lfd bag check`
+    fails the bag."""
+    import json
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    from lfd_msgs.srv import StartRecording, StopRecording
+
+    from lfd_sim_bridge import bag_cli
+
+    rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(tmp_path), "joint_state_timeout": 1.0})
+    rec.wait_for(ros_node, services=["/lfd/start_recording"])
+    status = []
+    ros_node.create_subscription(String, "/lfd/recorder/status", lambda m: status.append(json.loads(m.data)),
+                                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    start = ros_node.create_client(StartRecording, "/lfd/start_recording")
+    stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
+    _ready(ros_node, start, stop)
+    robot = FakeRobot(ros_node)
+    try:
+        spin_until(ros_node, None, 0.5)
+        r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place", demo_id="silent"), 10)
+        assert r.success, r.message
+        assert spin_until(ros_node, lambda: status and status[-1].get("state") == "recording", 5)
+        spin_until(ros_node, None, 1.5)
+        robot.paused = True                      # the driver dies: no more joint states
+        assert spin_until(ros_node, lambda: status and "fault" in status[-1], 6), status
+        assert "no /joint_states for 1 s" in status[-1]["fault"] and status[-1]["demo_id"] == "silent"
+        res = call_service(ros_node, stop, StopRecording.Request(), 30)
+    finally:
+        robot.stop()
+    assert not res.success and "recording 'silent' interrupted: no /joint_states for 1 s" in res.message, res.message
+    assert bags.bag_custom_data(r.bag_path)[bags.INTERRUPTED_KEY].startswith("no /joint_states")
+    assert sum(1 for m in bags.iter_messages(r.bag_path) if m[0] == "/joint_states") > 40   # what was recorded is kept
+    assert bag_cli.check([pathlib.Path(r.bag_path)]) == 1
+    assert spin_until(ros_node, lambda: status[-1] == {"state": "idle"}, 5)
+    assert rec.alive()
