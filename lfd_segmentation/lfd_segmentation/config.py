@@ -56,9 +56,9 @@ class SegmentationConfig:
     initial_blocks: int = 2          # initial mode sequence: this many blocks per sequence, unique labels
     data_driven_birth: bool = True   # birth proposals fitted on a random window (Hughes et al. 2012)
     birth_window: tuple = (15, 100)  # window length range for data-driven births
-    split_merge: bool = False        # split-merge moves (after Hughes et al. 2012), collapsed over theta and eta.
-                                     # Off by default: measured, its step-wise sequential-allocation proposals
-                                     # were never accepted on our test data (see the README) and cost 3-5x a sweep
+    split_merge: bool = True         # split-merge moves (after Hughes et al. 2012), collapsed over theta and eta;
+                                     # measured (benchmarks/bench_split_merge.py): higher log likelihood in fewer
+                                     # sweeps and fewer spurious categories, at ~ +2-3 ms CPU per sweep
     split_merge_every: int = 1       # one split-merge proposal every this many sweeps
     # -- preprocessing (thesis Ch. 4.4.2 / toolbox) -------------------------------------------
     smoothing_radius: int = 0        # moving-average radius; 0 = none (our recorder already smooths at 10 Hz;
@@ -107,8 +107,8 @@ class SegmentationConfig:
 # The settings of the model and its preprocessing that nodes and command lines expose (names are
 # SegmentationConfig fields; the MCMC budget, chains / iterations / seed / jobs, is set separately).
 MODEL_PARAMETERS = ("ar_order", "affine", "nu_offset", "sigma_scale", "k_precision", "prior_mean", "ibp_mass",
-                    "transition_gamma", "sticky_kappa", "resample_hyperparameters", "smoothing_radius",
-                    "min_diff_std")
+                    "transition_gamma", "sticky_kappa", "resample_hyperparameters", "resample_sigma_scale",
+                    "resample_k_precision", "split_merge", "smoothing_radius", "min_diff_std")
 
 
 def parameter_defaults(names=MODEL_PARAMETERS) -> dict:

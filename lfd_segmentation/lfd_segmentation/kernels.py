@@ -294,9 +294,11 @@ def transition_counts(z, starts, n_slots, out):
 def gaussian_log_likelihoods(W, Zxy, logdet, d, rows, out):
     """``out[r, t] = log N(y_t; A_k x_t, Sigma_k)`` for the modes ``k = rows[r]``.
 
-    ``W[k] = L_k^{-1} [-A_k, I]`` (d x (m + d)) whitens the residual, ``L_k L_k^T = Sigma_k``.
+    ``W[k] = L_k^{-1} [-A_k, I]`` (d x (m + d)) whitens the residual, ``L_k L_k^T = Sigma_k``; its last
+    d columns (L_k^{-1}) are lower triangular, so row i stops at column m + i.
     """
     T, q = Zxy.shape
+    m = q - d
     c0 = -0.5 * d * math.log(2.0 * math.pi)
     for ri in range(rows.shape[0]):
         k = rows[ri]
@@ -305,7 +307,7 @@ def gaussian_log_likelihoods(W, Zxy, logdet, d, rows, out):
             acc = 0.0
             for i in range(d):
                 s = 0.0
-                for j in range(q):
+                for j in range(m + i + 1):
                     s += W[k, i, j] * Zxy[t, j]
                 acc += s * s
             out[ri, t] = base - 0.5 * acc
@@ -488,6 +490,72 @@ def mniw_log_marginal(S, n, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu):
 
 
 @nb.njit(**_JIT)
+def _predictive_init(M, K, S0, logdet_S0, nu, Sxx_inv, Mn, Sn_inv, state):
+    """Sufficient state of an empty group for the rank-one predictive: Sxx^{-1} = K^{-1}, Mn = M,
+    Sn^{-1} = S0^{-1}; ``state = [log|Sn|, nu_n, n]``."""
+    Sxx_inv[:, :] = np.linalg.inv(K)
+    Mn[:, :] = M
+    Sn_inv[:, :] = np.linalg.inv(S0)
+    state[0] = logdet_S0
+    state[1] = nu
+    state[2] = 0.0
+
+
+@nb.njit(**_JIT)
+def _predictive(zrow, d, m, Sxx_inv, Mn, Sn_inv, state, kx, e, se):
+    """log p(y | x, group) under the group's MNIW posterior (a matrix-t), equal to
+    ``mniw_log_marginal(group + step) - mniw_log_marginal(group)``: with h = x^T Sxx^{-1} x, e = y - Mn x,
+    q = e^T Sn^{-1} e / (1 + h),
+    ``-d/2 log(pi (1 + h)) - 1/2 log|Sn| - (nu_n + 1)/2 log(1 + q) + lgamma((nu_n + 1)/2) - lgamma((nu_n + 1 - d)/2)``.
+    Leaves Sxx^{-1} x in ``kx``, e in ``e`` and Sn^{-1} e in ``se`` for :func:`_predictive_add`; returns
+    (log predictive, h, e^T Sn^{-1} e)."""
+    h = 0.0
+    for i in range(m):
+        s = 0.0
+        for j in range(m):
+            s += Sxx_inv[i, j] * zrow[j]
+        kx[i] = s
+        h += s * zrow[i]
+    for i in range(d):
+        s = zrow[m + i]
+        for j in range(m):
+            s -= Mn[i, j] * zrow[j]
+        e[i] = s
+    r = 0.0
+    for i in range(d):
+        s = 0.0
+        for j in range(d):
+            s += Sn_inv[i, j] * e[j]
+        se[i] = s
+        r += s * e[i]
+    nun = state[1]
+    out = (-0.5 * d * math.log(math.pi * (1.0 + h)) - 0.5 * state[0] - 0.5 * (nun + 1.0) * math.log1p(r / (1.0 + h))
+           + math.lgamma(0.5 * (nun + 1.0)) - math.lgamma(0.5 * (nun + 1.0 - d)))
+    return out, h, r
+
+
+@nb.njit(**_JIT)
+def _predictive_add(d, m, Sxx_inv, Mn, Sn_inv, state, kx, e, se, h, r):
+    """Add the step last scored by :func:`_predictive` to the group (Sherman-Morrison updates):
+    Sxx'^{-1} = Sxx^{-1} - kx kx^T / (1 + h), Mn' = Mn + e kx^T / (1 + h),
+    Sn' = Sn + e e^T / (1 + h) (so Sn'^{-1} = Sn^{-1} - se se^T / (1 + h + r), log|Sn'| += log(1 + r / (1 + h)))."""
+    c = 1.0 / (1.0 + h)
+    for i in range(m):
+        for j in range(m):
+            Sxx_inv[i, j] -= c * kx[i] * kx[j]
+    for i in range(d):
+        for j in range(m):
+            Mn[i, j] += c * e[i] * kx[j]
+    c2 = 1.0 / (1.0 + h + r)
+    for i in range(d):
+        for j in range(d):
+            Sn_inv[i, j] -= c2 * se[i] * se[j]
+    state[0] += math.log1p(r * c)
+    state[1] += 1.0
+    state[2] += 1.0
+
+
+@nb.njit(**_JIT)
 def sequential_allocation(Zxy, steps, prev, fixed, u, labels, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu, stick,
                           propose, ignore_likelihood):
     """Allocate the steps of one motion category to two (a = 0, b = 1) in the given order.
@@ -495,45 +563,56 @@ def sequential_allocation(Zxy, steps, prev, fixed, u, labels, M, K, nu, S0, logd
     ``steps`` are global step indices (the two anchors first, their labels ``fixed``), ``prev[i]``
     the position in ``steps`` of step i's predecessor in its chunk (-1 if it is not in the set).
     Each step goes to a or b with probability proportional to its collapsed predictive likelihood
-    ``p(y_t | x_t, steps already in the group) = ML(group + t) / ML(group)`` (the group marginals
-    are updated after every assignment) times ``stick`` (or ``1 - stick``) for agreeing
-    (disagreeing) with its predecessor. With ``propose`` the labels are drawn (uniforms ``u``)
-    into ``labels``; otherwise the given ``labels`` are scored. Returns (log q, log ML_a, log ML_b)."""
+    ``p(y_t | x_t, steps already in the group) = ML(group + t) / ML(group)`` (the group's posterior
+    is updated after every assignment, by rank-one updates: :func:`_predictive`) times ``stick``
+    (or ``1 - stick``) for agreeing (disagreeing) with its predecessor. With ``propose`` the labels
+    are drawn (uniforms ``u``) into ``labels``; otherwise the given ``labels`` are scored.
+    Returns (log q, log ML_a, log ML_b), the marginals computed afresh from the final groups."""
     q = Zxy.shape[1]
+    d, m = M.shape
     Sa = np.zeros((q, q))
     Sb = np.zeros((q, q))
     na = 0
     nb_ = 0
-    mla = mniw_log_marginal(Sa, 0.0, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
-    mlb = mla
+    Xa = np.empty((m, m))
+    Xb = np.empty((m, m))
+    Ma = np.empty((d, m))
+    Mb = np.empty((d, m))
+    Pa = np.empty((d, d))
+    Pb = np.empty((d, d))
+    sta = np.empty(3)
+    stb = np.empty(3)
+    kxa = np.empty(m)
+    kxb = np.empty(m)
+    ea = np.empty(d)
+    eb = np.empty(d)
+    sea = np.empty(d)
+    seb = np.empty(d)
+    if not ignore_likelihood:
+        _predictive_init(M, K, S0, logdet_S0, nu, Xa, Ma, Pa, sta)
+        _predictive_init(M, K, S0, logdet_S0, nu, Xb, Mb, Pb, stb)
+    log_stick = math.log(stick)
+    log_unstick = math.log(1.0 - stick)
     logq = 0.0
     n = steps.shape[0]
-    new_a = mla
-    new_b = mlb
     for i in range(n):
         z = Zxy[steps[i]]
+        pa = 0.0
+        pb = 0.0
+        ha = hb = ra = rb = 0.0
+        if not ignore_likelihood:
+            pa, ha, ra = _predictive(z, d, m, Xa, Ma, Pa, sta, kxa, ea, sea)
+            pb, hb, rb = _predictive(z, d, m, Xb, Mb, Pb, stb, kxb, eb, seb)
         if i < 2:
             lab = fixed[i]
         else:
-            if ignore_likelihood:
-                pa = 0.0
-                pb = 0.0
-                new_a = mla
-                new_b = mlb
-            else:
-                Sa2 = Sa + np.outer(z, z)
-                Sb2 = Sb + np.outer(z, z)
-                new_a = mniw_log_marginal(Sa2, na + 1.0, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
-                new_b = mniw_log_marginal(Sb2, nb_ + 1.0, M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
-                pa = new_a - mla
-                pb = new_b - mlb
             if prev[i] >= 0:
                 if labels[prev[i]] == 0:
-                    pa += math.log(stick)
-                    pb += math.log(1.0 - stick)
+                    pa += log_stick
+                    pb += log_unstick
                 else:
-                    pa += math.log(1.0 - stick)
-                    pb += math.log(stick)
+                    pa += log_unstick
+                    pb += log_stick
             mx = max(pa, pb)
             wa = math.exp(pa - mx)
             wb = math.exp(pb - mx)
@@ -553,16 +632,19 @@ def sequential_allocation(Zxy, steps, prev, fixed, u, labels, M, K, nu, S0, logd
                     Sa[r, c] += z[r] * z[c]
             na += 1
             if not ignore_likelihood:
-                mla = new_a if i >= 2 else mniw_log_marginal(Sa, float(na), M, K, nu, S0, logdet_K, logdet_S0,
-                                                              lmg_nu)
+                _predictive_add(d, m, Xa, Ma, Pa, sta, kxa, ea, sea, ha, ra)
         else:
             for r in range(q):
                 for c in range(q):
                     Sb[r, c] += z[r] * z[c]
             nb_ += 1
             if not ignore_likelihood:
-                mlb = new_b if i >= 2 else mniw_log_marginal(Sb, float(nb_), M, K, nu, S0, logdet_K, logdet_S0,
-                                                              lmg_nu)
+                _predictive_add(d, m, Xb, Mb, Pb, stb, kxb, eb, seb, hb, rb)
+    mla = 0.0
+    mlb = 0.0
+    if not ignore_likelihood:
+        mla = mniw_log_marginal(Sa, float(na), M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
+        mlb = mniw_log_marginal(Sb, float(nb_), M, K, nu, S0, logdet_K, logdet_S0, lmg_nu)
     return logq, mla, mlb
 
 

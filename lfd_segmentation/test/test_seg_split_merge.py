@@ -75,6 +75,24 @@ def test_sequential_allocation_scores_the_predictive_of_each_step_given_its_grou
         assert mla == pytest.approx(ml(groups[0]), abs=1e-9) and mlb == pytest.approx(ml(groups[1]), abs=1e-9)
         total += math.exp(logq)
     assert total == pytest.approx(1.0, abs=1e-9)
+    # the rank-one (Sherman-Morrison) predictive updates stay exact over a long allocation
+    Z = rng.standard_normal((400, 4)) * [1, 1, 3, 0.2]
+    n = len(Z)
+    labels = np.r_[0, 1, rng.integers(0, 2, n - 2)].astype(np.int64)
+    order = np.r_[0, n - 1, np.arange(1, n - 1)].astype(np.int64)
+    logq, _, _ = kernels.sequential_allocation(Z, order, np.full(n, -1, np.int64), np.array([0, 1], np.int64),
+                                               np.zeros(n), labels.copy(), *c, stick, False, False)
+    ref = 0.0
+    S = [np.outer(Z[order[g]], Z[order[g]]) for g in (0, 1)]
+    cnt = [1, 1]
+    for i in range(2, n):
+        zz = np.outer(Z[order[i]], Z[order[i]])
+        w = [kernels.mniw_log_marginal(S[g] + zz, cnt[g] + 1.0, *c) - kernels.mniw_log_marginal(S[g], float(cnt[g]), *c)
+             for g in (0, 1)]
+        ref += w[labels[i]] - np.logaddexp(*w)
+        S[labels[i]] = S[labels[i]] + zz
+        cnt[labels[i]] += 1
+    assert logq == pytest.approx(ref, abs=1e-7)
 
 
 def test_mode_sequence_prior_is_a_normalised_dirichlet_multinomial():
