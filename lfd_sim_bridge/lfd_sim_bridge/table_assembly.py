@@ -23,7 +23,7 @@ end; the screw sticks out of the -z end, its tip at ``(0, 0, -(length/2 + screw 
 Screw joint (:class:`ScrewJoint`, run after every physics step by the simulator):
 
 * **Engagement** (the screw "slides in"): only while not engaged, when the screw tip is within
-  ``HOLE_TOLERANCE`` (3 mm) of the hole's axis, between 1 mm below and 2 mm above the hole's mouth
+  ``HOLE_TOLERANCE`` (3 mm) of the hole's axis, between 3 mm below and 2 mm above the hole's mouth
   (resting on the surface) and the leg is within ``UPRIGHT_TOLERANCE_DEG`` (10 deg) of the hole's
   axis. The tip then drops into the pilot hole's lead-in (``PILOT_DEPTH``, 2 mm): the leg stops
   colliding with the tabletop (the hole takes the screw) and a point-to-point constraint keeps the
@@ -80,10 +80,10 @@ LEG_MASS = 0.20
 SCREW_DIAMETER = 0.008
 SCREW_LENGTH = 0.014
 PITCH = 0.003
-HOLE_IN_TOP = np.array([-0.09, 0.09, TABLETOP_SIZE[2] / 2])   # near the robot's left front corner
+HOLE_IN_TOP = np.array([-0.09, -0.09, TABLETOP_SIZE[2] / 2])  # near the front corner on the right arm's side
 HOLE_TOLERANCE = 0.003
 HOLE_ABOVE = 0.002
-HOLE_BELOW = 0.001
+HOLE_BELOW = 0.003                               # the pressed tip sinks into the contact/the lead-in
 UPRIGHT_TOLERANCE_DEG = 10.0
 PILOT_DEPTH = 0.002
 TURNS_TO_TIGHT = round((SCREW_LENGTH - PILOT_DEPTH) / PITCH, 6)    # 4
@@ -386,12 +386,14 @@ def judge(sim, teacher_error: str = "") -> Verdict:
 # World frame, the leg lying on the table (leg_pose_spec), the tabletop's default pose jittered.
 # The ranges come from the nominal grasp's measured failures (benchmarks/table_assembly.py; the
 # note of issue 12): the nominal grasp turns the wrist with the leg by at most 30 deg and the pads
-# hold up to 15 deg off the leg's faces, so it misses beyond |yaw| = 45 deg; the left arm reaches a
-# top-down grasp at table height up to x = 0.77 m (at y ~ 0.3), so a leg centred beyond ~0.78 m is
-# too far to grasp at its centre, while its closer end (angled towards the robot) is in reach.
+# hold up to 15 deg off the leg's faces, so it holds up to |yaw| = 45 deg and misses from 50 deg;
+# fully extended, the left arm's pads still close on a straight leg centred at x = 0.80 m (y 0.33)
+# and on nothing from 0.83 m, while the closer end of a leg angled towards the robot (50-65 deg,
+# so that its end is 8-9 cm nearer) is in reach. Far legs are thus angled too: the nominal grasp
+# ends short of them before their angle matters.
 TRIAL_GROUPS = {
     "straight": {"x": (0.50, 0.62), "y": (0.36, 0.42), "yaw_deg": (-20.0, 20.0)},
-    "far_away": {"x": (0.79, 0.82), "y": (0.34, 0.40), "yaw_deg": (40.0, 55.0)},
+    "far_away": {"x": (0.83, 0.86), "y": (0.26, 0.32), "yaw_deg": (50.0, 65.0)},
     "difficult_angle": {"x": (0.50, 0.62), "y": (0.32, 0.40), "yaw_deg": (55.0, 80.0)},
 }
 TABLETOP_RANGE = {"x": (0.60, 0.65), "y": (-0.04, 0.03), "yaw_deg": (-10.0, 10.0)}

@@ -92,6 +92,30 @@ class _Ctx:
         q[0] = q0
         return self._timed(ArmMotion(arm=arm, times=times, q=q, gripper=grip, poses=poses, steps=steps))
 
+    def transfer(self, arm, pose, step: str, **move) -> ArmMotion:
+        """A move to ``pose`` along a Cartesian path if the arm can follow it, else in joint space
+        to the IK solution nearest the present configuration (as a person swings the arm over)."""
+        start = self.tool(arm)
+        for via in (None, 0.08, 0.15):    # straight, else up over a via point, else in joint space
+            pl = self.planner(arm)
+            if via is not None:
+                mid = 0.5 * (start + pose)
+                mid[3:] = pose[3:]
+                mid[2] = max(start[2], pose[2]) + via
+                pl.move(mid, step, **move)
+            pl.move(pose, step, **move)
+            try:
+                return self.motion(arm, pl, step)
+            except TeacherError:
+                pass
+        res = self.kin.ik(arm, pose, self.q(arm), restarts=8)
+        if not res.ok:
+            raise TeacherError(f"table_assembly: {step}: the tool pose {np.round(pose[:3], 3).tolist()} (torso frame) "
+                               f"is out of the {ARM_NAMES[arm]} arm's reach")
+        dist = float(np.max(np.abs(res.q - self.q(arm))))
+        return self.joint_motion(arm, res.q, max(1.2, dist / 1.0) * self.rng.uniform(0.9, 1.1) / self.speed,
+                                 self.sim.gripper_target(arm), step)
+
     def joint_motion(self, arm, q1, duration, gripper, step) -> ArmMotion:
         q0 = self.q(arm)
         n = max(2, int(np.ceil(duration * RATE)) + 1)
@@ -169,7 +193,8 @@ def _farthest_reach(ctx, arm, target, above: float) -> np.ndarray:
     return p
 
 
-def _grasp_leg(ctx, arm, along: float, nominal: bool, step_reach: str, step_grasp: str) -> Iterator[ArmMotion]:
+def _grasp_leg(ctx, arm, along: float, nominal: bool, step_reach: str, step_grasp: str,
+               above_range=(0.08, 0.12)) -> Iterator[ArmMotion]:
     """Reach above the lying leg at ``along`` m from its centre along its axis, descend, close."""
     rng = ctx.rng
     leg = ctx.poses()[ta.LEG_ID]
@@ -177,7 +202,7 @@ def _grasp_leg(ctx, arm, along: float, nominal: bool, step_reach: str, step_gras
     point = leg[:3] + along * a + np.array([0, 0, rng.uniform(0.002, 0.006)])
     yaw = _choose_yaw(ctx, arm, point, _grasp_yaws(leg), nominal=nominal)
     grasp = np.concatenate([point, down_quat(yaw)])
-    above = rng.uniform(0.08, 0.12)
+    above = rng.uniform(*above_range)
     if not (ctx.reachable(arm, grasp) and ctx.reachable(arm, _with_z(grasp, above))):
         if not nominal:
             raise TeacherError(f"table_assembly: the leg at {np.round(point, 3).tolist()} (torso frame) is out of "
@@ -201,19 +226,22 @@ def _back_off(ctx, arm, step) -> Iterator[ArmMotion]:
     tool = ctx.tool(arm)
     sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y])
     towards = (sh - tool[:2]) / max(np.linalg.norm(sh - tool[:2]), 1e-9)
-    up = ctx.rng.uniform(0.06, 0.09)
-    for back in (0.0, 0.04, 0.08, 0.12):       # fully extended: up and back towards the shoulder
-        p = _with_z(tool, up)
-        p[:2] += towards * back
-        if ctx.reachable(arm, p):
-            break
-    pl.move(p, step, mean_speed=0.12, min_time=0.8)
-    yield ctx.motion(arm, pl, step)
+    p = _with_z(tool, 0.01)
+    p[:2] += towards * 0.05             # first back a little towards the shoulder (it may be fully extended)
+    if pl.items:
+        yield ctx.motion(arm, pl, step)
+    yield ctx.transfer(arm, p, step, mean_speed=0.08, min_time=0.6)
+    yield ctx.transfer(arm, _with_z(p, ctx.rng.uniform(0.05, 0.08)), step, mean_speed=0.12, min_time=0.8)
 
 
-def _centre_reachable(ctx, arm) -> bool:
-    leg = ctx.poses()[ta.LEG_ID]
-    return any(ctx.reachable(arm, np.concatenate([leg[:3] + [0, 0, 0.004], down_quat(y)])) for y in _grasp_yaws(leg))
+def _centre_reachable(ctx, arm, leg=None) -> bool:
+    """Whether a grasp at the leg's centre and the approach 12 cm above it are within reach."""
+    leg = ctx.poses()[ta.LEG_ID] if leg is None else leg
+    for y in _grasp_yaws(leg):
+        g = np.concatenate([leg[:3] + [0, 0, 0.004], down_quat(y)])
+        if ctx.reachable(arm, g) and ctx.reachable(arm, _with_z(g, 0.12)):
+            return True
+    return False
 
 
 def _pull_closer(ctx, arm) -> Iterator[ArmMotion]:
@@ -222,9 +250,9 @@ def _pull_closer(ctx, arm) -> Iterator[ArmMotion]:
     leg = ctx.poses()[ta.LEG_ID]
     a = _leg_axis(leg)
     sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y, leg[2]])
-    ends = [s * (ta.LEG_LENGTH / 2 - 0.03) for s in (1, -1)]
+    ends = [s * (ta.LEG_LENGTH / 2 - 0.016) for s in (1, -1)]
     along = min(ends, key=lambda s: np.linalg.norm(leg[:3] + s * a - sh))
-    yield from _grasp_leg(ctx, arm, along, False, "pull_closer", "pull_closer")
+    yield from _grasp_leg(ctx, arm, along, False, "pull_closer", "pull_closer", above_range=(0.04, 0.06))
     if ctx.sim.held_object(arm) != ta.LEG_ID:
         raise TeacherError("table_assembly: the grasp near the leg's end missed")
     # pull towards the shoulder until the centre is comfortably within reach (+3 cm)
@@ -235,16 +263,16 @@ def _pull_closer(ctx, arm) -> Iterator[ArmMotion]:
     while pull < 0.30:
         moved = leg.copy()
         moved[:2] += d * (pull + 0.03)
-        if any(ctx.reachable(arm, np.concatenate([moved[:3] + [0, 0, 0.004], down_quat(y)])) for y in _grasp_yaws(moved)):
+        if _centre_reachable(ctx, arm, moved):
             break
         pull += 0.03
     pl = ctx.planner(arm)
-    up = _with_z(tool, 0.015)
+    up = _with_z(tool, 0.03)             # the whole leg just off the table
     pl.move(up, "pull_closer", mean_speed=0.08, min_time=0.6)
     dest = up.copy()
     dest[:2] += d * pull * rng.uniform(1.0, 1.15)
     pl.move(dest, "pull_closer", mean_speed=0.12, min_time=1.2)
-    pl.move(_with_z(dest, -0.013), "pull_closer", mean_speed=0.05, min_time=0.6)
+    pl.move(_with_z(dest, -0.028), "pull_closer", mean_speed=0.05, min_time=0.6)
     pl.grip(GRIPPER_OPEN, "pull_closer")
     pl.move(_with_z(dest, rng.uniform(0.06, 0.09)), "pull_closer", mean_speed=0.12, min_time=0.8)
     yield ctx.motion(arm, pl, "pull_closer")
@@ -259,8 +287,12 @@ def _pick_up(ctx, arm, nominal: bool, correcting: bool) -> Iterator[ArmMotion]:
             raise TeacherError("table_assembly: the leg could not be grasped in 3 tries")
         if sim.gripper_target(arm) < GRIPPER_OPEN - 0.01:
             yield from _back_off(ctx, arm, "regrasp")
-        if not nominal and not _centre_reachable(ctx, arm):
+        pulls = 0
+        while not nominal and not _centre_reachable(ctx, arm):
+            if pulls >= 2:
+                raise TeacherError("table_assembly: the leg's centre is still out of reach after pulling it closer twice")
             yield from _pull_closer(ctx, arm)
+            pulls += 1
         step = "regrasp" if (tries or correcting) else "grasp_leg"
         along = ctx.rng.uniform(-0.012, 0.012)
         yield from _grasp_leg(ctx, arm, along, nominal, "reach_leg" if step == "grasp_leg" else step, step)
@@ -317,12 +349,21 @@ def _insert(ctx, arm) -> Iterator[ArmMotion]:
     centre = press[:3].copy()
     centre[:2] += est[:2] - tip[:2]          # the tool where the tip is over the estimated hole
     phase = rng.uniform(0, 2 * np.pi)
-    rev_time = rng.uniform(1.6, 2.2) / ctx.speed
-    k = 0
+    rev_time = rng.uniform(1.6, 2.2)        # a slow, feeling search whatever the demonstration's speed
+    k, rounds = 0, 1
     while not screw.state.engaged:
         r0 = SEARCH_GROWTH * k / 4
         if r0 > SEARCH_MAX_RADIUS:
-            raise TeacherError("table_assembly: the screw did not slide into the hole in the search area")
+            if rounds >= 2:
+                raise TeacherError("table_assembly: the screw did not slide into the hole in the search area")
+            # look again: a new estimate of the hole, the search restarted around it
+            rounds, k = rounds + 1, 0
+            est = hole + np.concatenate([rng.normal(0, 0.002, 2), [0]])
+            tool_now, leg_now = ctx.tool(arm), ctx.poses()[ta.LEG_ID]
+            tip_now = leg_now[:3] + quat_to_matrix(leg_now[3:]) @ screw.tip_in_leg
+            centre = press[:3].copy()
+            centre[:2] = tool_now[:2] + est[:2] - tip_now[:2]
+            continue
         pl = ctx.planner(arm)
         for j in range(1, 5):            # a quarter revolution in 4 via points
             u = k / 4 + j / 16
@@ -372,27 +413,36 @@ def _switch_arms(ctx, a, b) -> Iterator[ArmMotion]:
         raise TeacherError(f"table_assembly: the {ARM_NAMES[b]} arm missed the top of the leg ({sim.last_grasp_miss[b]})")
     # A lets go and backs off along its approach, then holds the tabletop down beside the hole
     tool = ctx.tool(a)
-    back = tool.copy()
-    back[:3] -= quat_to_matrix(tool[3:])[:, 0] * rng.uniform(0.07, 0.09)
+    x_tool = quat_to_matrix(tool[3:])[:, 0]
+    d = rng.uniform(0.07, 0.09)
+    back = None
+    for off in (-x_tool * d, -x_tool * d / 2 + [0, 0, 0.05], np.array([0, 0, 0.08])):   # back out, else up
+        back = tool.copy()
+        back[:3] += off
+        if ctx.reachable(a, back):
+            break
     pl = ctx.planner(a)
     pl.grip(GRIPPER_OPEN, "switch_arms")
-    pl.move(back, "switch_arms", mean_speed=0.10, min_time=0.8)
-    pl.move(_with_z(back, rng.uniform(0.10, 0.13)), "switch_arms", mean_speed=0.12, min_time=0.8)
     top = ctx.poses()[ta.TABLETOP_ID]
     Rt = quat_to_matrix(top[3:])
     side = 1.0 if a == 0 else -1.0
     # the open hand presses down on the board, the pad tips (2 cm ahead of the tool frame) 3 mm in
     hold = None
     for _ in range(12):
-        # behind the hole on the arm's side, 14-20 cm from the leg (the arm passes clear of it)
-        spot = top[:3] + Rt @ np.array([rng.uniform(0.04, 0.09), side * rng.uniform(0.02, 0.09), ta.TABLETOP_SIZE[2] / 2])
+        # on the arm's own half of the board, 15-25 cm from the leg (the hole is on the other
+        # arm's side): the arm stays clear of the leg and of the other arm
+        spot = top[:3] + Rt @ np.array([rng.uniform(-0.08, 0.04), side * rng.uniform(0.05, 0.11), ta.TABLETOP_SIZE[2] / 2])
         cand = np.concatenate([spot + [0, 0, 0.02 - 0.003], down_quat(rng.uniform(-0.4, 0.4) + rng.choice([0, np.pi / 2]))])
         if ctx.reachable(a, cand) and ctx.reachable(a, _with_z(cand, 0.08)):
             hold = cand
             break
     if hold is None:
         raise TeacherError(f"table_assembly: the tabletop is out of the {ARM_NAMES[a]} arm's reach to hold it")
-    pl.move(_with_z(hold, 0.08), "hold_tabletop", mean_speed=0.20, min_time=1.4, blend=(0.02, 0.1))
+    yield ctx.motion(a, pl, "letting go of the leg")
+    yield ctx.transfer(a, back, "switch_arms", mean_speed=0.10, min_time=0.8)
+    yield ctx.transfer(a, _with_z(back, rng.uniform(0.10, 0.13)), "switch_arms", mean_speed=0.12, min_time=0.8)
+    yield ctx.transfer(a, _with_z(hold, 0.08), "hold_tabletop", mean_speed=0.20, min_time=1.4)
+    pl = ctx.planner(a)
     pl.move(hold, "hold_tabletop", mean_speed=0.06, min_time=0.8)
     yield ctx.motion(a, pl, "holding the tabletop")
 

@@ -1,0 +1,95 @@
+"""The table assembly with the arms (thesis Ch. 5.4.1): the nominal grasp misses at the edges of
+the trial groups for the right reasons, the two-arm teacher screws the leg in, and both
+corrections recover from the contingencies they were taught for. (The teacher runs at 1.6x speed
+here to keep the suite short; the shipped bags and benchmarks/table_assembly.py use 1x.)"""
+import numpy as np
+import pytest
+
+from lfd_sim_bridge import table_assembly as ta
+from lfd_sim_bridge.scene import load_configurations, load_scene
+from lfd_sim_bridge.sim import Pr2Sim
+from lfd_sim_bridge.table_teacher import NOMINAL_YAW_RANGE_DEG, run_in_sim, table_assembly_motions
+from lfd_sim_bridge.teacher import TeacherError
+
+SCENE = load_scene("table_assembly")
+LEG0 = SCENE.object(ta.LEG_ID).pose
+SPEED = 1.6
+
+
+def _sim(x, y, yaw_deg):
+    return Pr2Sim(SCENE.with_object_poses({ta.LEG_ID: ta.leg_pose_spec(x, y, yaw_deg)}))
+
+
+def _nominal(sim, seed=3):
+    run_in_sim(sim, table_assembly_motions(sim, seed, variant="nominal_grasp", speed=SPEED), settle=0.3)
+    return sim.held_object(0) == ta.LEG_ID
+
+
+@pytest.mark.parametrize("yaw_deg, holds", [(NOMINAL_YAW_RANGE_DEG + 10, True), (NOMINAL_YAW_RANGE_DEG + 20, False)])
+def test_nominal_grasp_misses_beyond_the_difficult_angle(yaw_deg, holds):
+    """The wrist follows the leg by 30 deg, the pads hold up to 15 deg off its faces: 40 deg holds,
+    50 deg (the difficult-angle group starts at 55) misses with the pads on the leg's edges."""
+    with _sim(LEG0[0], LEG0[1], yaw_deg) as sim:
+        lifted = _nominal(sim)
+        leg = sim.object_poses()[ta.LEG_ID]
+        assert lifted == holds, sim.last_grasp_miss
+        if holds:
+            assert leg[2] > -0.2 + 0.05           # lifted off the table (torso frame)
+        else:
+            assert "edges" in sim.last_grasp_miss[0]
+            assert sim.gripper_opening(0) < 0.01   # the hand closed on nothing
+
+
+@pytest.mark.parametrize("x, holds", [(0.77, True), (0.84, False)])
+def test_nominal_grasp_of_a_far_leg_stops_short(x, holds):
+    """A straight leg centred at world x 0.77 m is grasped (the straight group ends at 0.62); at
+    0.84 m (the far-away group spans 0.83-0.86) the arm ends fully extended short of it and closes
+    on nothing."""
+    with _sim(x, LEG0[1], 0.0) as sim:
+        lifted = _nominal(sim)
+        assert lifted == holds
+        if not holds:
+            gap = sim.world_object_poses()[ta.LEG_ID][0] - sim.to_world(sim.ee_pose(0))[0]
+            assert gap > 0.02 and sim.last_grasp_miss[0] == ""     # short of it, never touched it
+
+
+def test_teacher_screws_the_leg_in_from_a_demonstration_configuration():
+    _, configs = load_configurations(ta_configurations())
+    with Pr2Sim(SCENE.with_object_poses(configs[0])) as sim:
+        motions = run_in_sim(sim, table_assembly_motions(sim, 31, speed=SPEED))
+        v = ta.judge(sim)
+        assert v.success, (v, sim.table_assembly.screw.state.events)
+        arms = [m.arm for m in motions]
+        steps = [s[0] for m in motions for s in m.steps]
+        assert arms[0] == 0 and 1 in arms                      # picked up with the left, screwed with the right
+        for s in ("grasp_leg", "insert", "switch_arms", "hold_tabletop", "screw", "release"):
+            assert s in steps
+        assert all(m.arm == 1 for m in motions if m.steps[0][0] == "screw")
+        assert sim.table_assembly.screw.state.tight
+
+
+@pytest.mark.parametrize("group_config", [8, 9])     # difficult angle, far away (configurations 9, 10)
+def test_corrections_recover_from_the_missed_grasp(group_config):
+    _, configs = load_configurations(ta_configurations())
+    with Pr2Sim(SCENE.with_object_poses(configs[group_config])) as sim:
+        assert not _nominal(sim, seed=5)                       # the contingency happens
+        assert ta.judge(sim).reason.startswith("missed grasp")
+        motions = run_in_sim(sim, table_assembly_motions(sim, 7, from_current_state=True, speed=SPEED))
+        steps = [s[0] for m in motions for s in m.steps]
+        assert steps[0] == "regrasp" and ("pull_closer" in steps) == (group_config == 9)
+        v = ta.judge(sim)
+        assert v.success, (v, sim.table_assembly.screw.state.events)
+
+
+def test_teacher_refuses_what_it_cannot_do():
+    with pytest.raises(TeacherError, match="variant"):
+        with _sim(LEG0[0], LEG0[1], 0.0) as sim:
+            next(table_assembly_motions(sim, 0, variant="fast"))
+    with Pr2Sim(load_scene("pick_and_place")) as sim:
+        with pytest.raises(TeacherError, match="table_assembly scene"):
+            next(table_assembly_motions(sim, 0))
+
+
+def ta_configurations():
+    from pathlib import Path
+    return Path(__file__).resolve().parents[2] / "bags" / "table_assembly" / "configurations.yaml"
