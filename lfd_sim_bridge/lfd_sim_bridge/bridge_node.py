@@ -108,9 +108,6 @@ MAX_TEACHER_SPEED = 10.0   # the scripted teacher's fastest speed factor (its mo
 CLOSED_LOOP_TASKS = ("table_assembly",)   # teachers planning each motion after the previous one
 
 
-CLOSED_LOOP_TASKS = ("table_assembly",)   # teachers planning each motion after the previous one
-
-
 class SimBridgeNode(Node):
     def __init__(self) -> None:
         super().__init__("sim_bridge")
@@ -397,8 +394,6 @@ class SimBridgeNode(Node):
             speed = check_number(request.speed, "speed", maximum=MAX_TEACHER_SPEED) if request.speed > 0 else 1.0
             if request.task_name in CLOSED_LOOP_TASKS:
                 return self._run_closed_loop_teacher(request, response, rng, seed, speed, stop)
-            if request.task_name in CLOSED_LOOP_TASKS:
-                return self._run_closed_loop_teacher(request, response, rng, seed, speed, stop)
             with self._lock:
                 t0 = self.sim.time
                 motions = scripted_demonstration(request.task_name, self.sim, rng, variant=request.variant,
@@ -441,52 +436,6 @@ class SimBridgeNode(Node):
         finally:
             self._teacher_arm = None
             self._release()
-        return response
-
-    def _run_closed_loop_teacher(self, request, response, rng, seed, speed, stop):
-        """A teacher that plans each motion from the state the previous one left (the table
-        assembly's, :mod:`lfd_sim_bridge.table_teacher`): the next motion is planned under the
-        lock once both arms are idle, its arm published on /lfd/active_arm as it starts."""
-        from lfd_sim_bridge.table_teacher import table_assembly_motions
-
-        with self._lock:
-            t0 = self.sim.time
-            motions = table_assembly_motions(self.sim, rng, variant=request.variant, speed=speed,
-                                             from_current_state=bool(request.from_current_state))
-        n, arm = 0, 0
-        phases = {"task_name": request.task_name, "variant": request.variant, "seed": seed, "speed": speed, "motions": []}
-        while True:
-            with self._lock:
-                m = next(motions, None)
-                if m is None:
-                    break
-                arm = int(m.arm)
-                self._teacher_arm = arm
-                self.arm_pub.publish(UInt8(data=arm))
-                self.sim.set_trajectory(arm, m.times - m.times[0], m.q, m.gripper)
-                phases["motions"].append({"arm": arm, "start_ns": int(round(self.sim.time * 1e9)),
-                                          "steps": [[s, a - float(m.times[0]), b - float(m.times[0])] for s, a, b in m.steps]})
-                self.phases_pub.publish(String(data=json.dumps(phases)))
-            n += 1
-            self._sequence += 1
-            self._status(arm, ExecutionStatus.EXECUTING, f"teacher motion {n}")
-            if not self._sim_time_wait(lambda: not any(self.sim.trajectory_active(a) for a in (0, 1)), stop) \
-                    or stop.is_set():
-                self._status(arm, ExecutionStatus.STOPPED, "teacher stopped")
-                response.message = "teacher stopped by /lfd/stop"
-                return response
-        from lfd_sim_bridge.table_assembly import judge
-
-        with self._lock:
-            t1 = self.sim.time
-            verdict = judge(self.sim)      # ground truth: did the leg end up standing, screwed in?
-        # the full demonstration must succeed; a variant that only attempts a grasp may fail
-        response.success = verdict.success or bool(request.variant)
-        self._status(arm, ExecutionStatus.SUCCEEDED if response.success else ExecutionStatus.ABORTED, "teacher done")
-        response.message = (f"teacher demonstrated {request.task_name!r}"
-                            f"{' (' + request.variant + ')' if request.variant else ''}: {n} motions, "
-                            f"{t1 - t0:.2f} s sim time, seed {seed}, speed {speed:g}; judge: {verdict}")
-        self.get_logger().info(response.message)
         return response
 
     def _run_closed_loop_teacher(self, request, response, rng, seed, speed, stop):
