@@ -56,6 +56,9 @@ TASKS = {
     "whiteboard": {"bags": "bags/whiteboard", "scene": "whiteboard", "configurations": DATA / "whiteboard_novel.yaml",
                    "bridge": {"ground_truth_hz": 10.0},
                    "segmentation": {"prior_mean": "identity", "k_precision": 100.0}},
+    # thesis Table 5.1 (Ch. 5.4): learned, replayed and judged in-process by lfd_executive.table_assembly_eval
+    "table_assembly": {"bags": "bags/table_assembly", "scene": "table_assembly",
+                       "configurations": DATA / "table_assembly_novel.yaml"},
 }
 
 
@@ -82,6 +85,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=180.0, help="seconds per trial")
     p.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
     p.add_argument("--overwrite", action="store_true", help="replace the report and model of an earlier run in --out")
+    p.add_argument("--trials", default="", metavar="LIST",
+                   help="table_assembly: the trials to run, e.g. 1,5-7 (default all 10)")
+    p.add_argument("--assists", choices=("both", "on", "off"), default="both",
+                   help="table_assembly: replay with the simulated operator's assists, without, or both (default)")
 
 
 class Graph:
@@ -286,6 +293,14 @@ def run(args: argparse.Namespace) -> int:
     from lfd_sim_bridge.kinematics import Pr2Kinematics
     from lfd_sim_bridge.scene import load_configurations, load_scene
 
+    if args.task == "table_assembly":
+        from lfd_executive.table_assembly_eval import run as run_table_assembly
+
+        try:
+            return run_table_assembly(args)
+        except DataError as exc:
+            print(f"lfd demo: {exc}", file=sys.stderr)
+            return 1
     task = TASKS[args.task]
     out = pathlib.Path(args.out).resolve()
     t_start = time.monotonic()

@@ -1,0 +1,141 @@
+"""Thesis Table 5.1 on the table assembly (lfd_executive.table_assembly_eval): the ten novel trials
+and their groups, the simulated operator's rule (moves of at most 5 cm, only onto a grasp or the
+hole it ended beside, never a turn), and the Table 5.1 summary."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lfd_data import DataError
+from lfd_data.geometry import matrix_to_quat, quat_to_matrix
+
+from lfd_executive import table_assembly_eval as tae
+
+ta = pytest.importorskip("lfd_sim_bridge.table_assembly")
+
+
+def _down_tool(pos, yaw):
+    """A top-down tool pose (x axis down, closing axis (-sin yaw, cos yaw, 0))."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[0, -s, c], [0, c, s], [-1, 0, 0.0]])     # columns: x down, y (closing), z
+    R[:, 2] = np.cross(R[:, 0], R[:, 1])
+    return np.r_[pos, matrix_to_quat(R)]
+
+
+def _lying_leg(pos, yaw_deg):
+    return np.r_[pos, ta.lying_leg_quat(yaw_deg)]
+
+
+def test_ten_trials_in_their_groups():
+    trials = tae.load_trials()
+    groups = [t["group"] for t in trials]
+    assert groups.count("straight") == 4 and groups.count("far_away") == 3 and groups.count("difficult_angle") == 3
+    from lfd_sim_bridge.scene import load_configurations
+
+    _, demo_configs = load_configurations(tae.pathlib.Path(tae.__file__).resolve().parents[2] / "bags" / "table_assembly"
+                                          / "configurations.yaml")
+    for t in trials:
+        g = ta.TRIAL_GROUPS[t["group"]]
+        leg = t["configuration"]["leg"]
+        x, y = leg["position"][:2]
+        yaw = ta.leg_yaw_deg(np.r_[leg["position"], leg["quaternion"]])
+        assert g["x"][0] <= x <= g["x"][1] and g["y"][0] <= y <= g["y"][1]
+        assert g["yaw_deg"][0] - 1e-6 <= abs(yaw) <= g["yaw_deg"][1] + 1e-6
+        assert all(leg != d["leg"] for d in demo_configs)
+
+
+def test_trial_lists():
+    assert tae.parse_trials("", 10) == list(range(1, 11))
+    assert tae.parse_trials("1,5-7", 10) == [1, 5, 6, 7]
+    for bad in ("0", "3-11", "x", "4-2"):
+        with pytest.raises(DataError, match="--trials"):
+            tae.parse_trials(bad, 10)
+
+
+def test_grasp_assist_slides_a_leg_beside_the_pads_and_nothing_else():
+    leg = _lying_leg([0.55, 0.35, -0.18], 0.0)             # axis along -y, faces along x and z
+    axis = quat_to_matrix(leg[3:])[:, 2]
+    # pads centred over the leg, closing along x (across it): no assist needed
+    over = _down_tool(leg[:3] - tae.PAD_MIDDLE * np.array([0, 0, -1.0]), np.pi / 2)
+    assert tae.grasp_assist_offset(over, leg) is None
+    # 3 cm beside it in the closing direction: the leg is slid 3 cm under the pads
+    beside = over.copy()
+    beside[0] += 0.03
+    off = tae.grasp_assist_offset(beside, leg)
+    assert off is not None and np.allclose(off, [0.03, 0.0], atol=1e-6)
+    # 6 cm beside it: more than the rule allows
+    far = over.copy()
+    far[0] += 0.06
+    assert tae.grasp_assist_offset(far, leg) is None
+    # pads at the leg's end (along its axis, 1 cm past the end): slid along the axis, <= 5 cm
+    end = over.copy()
+    end[:3] += axis * (ta.LEG_LENGTH / 2 + 0.01)
+    off = tae.grasp_assist_offset(end, leg)
+    assert off is not None and np.linalg.norm(off) <= tae.MAX_ASSIST_MOVE + 1e-9
+    # the pads 30 deg off the leg's faces (a difficult angle): a turn would be needed, no assist
+    turned = _down_tool(beside[:3], np.pi / 2 + np.deg2rad(30.0))
+    assert tae.grasp_assist_offset(turned, leg) is None
+
+
+def _upright_leg_with_tip_at(tip):
+    leg = np.r_[np.zeros(3), 0, 0, 0, 1.0]
+    tip_in_leg = np.array([0, 0, -(ta.LEG_LENGTH / 2 + ta.SCREW_LENGTH)])
+    leg[:3] = tip - tip_in_leg
+    return leg, tip_in_leg
+
+
+def test_insertion_assist_moves_the_tabletop_under_a_tip_beside_the_hole():
+    top = np.r_[0.62, 0.0, 0.765, 0, 0, 0, 1.0]
+    hole = top[:3] + ta.HOLE_IN_TOP
+    leg, tip_in_leg = _upright_leg_with_tip_at(hole + [0.02, -0.01, 0.0])
+    off = tae.insertion_assist_offset(leg, top, tip_in_leg, engaged=False)
+    assert off is not None and np.allclose(off, [0.02, -0.01])
+    assert tae.insertion_assist_offset(leg, top, tip_in_leg, engaged=True) is None
+    # within the joint's tolerance it slides in by itself: nothing to do
+    leg2, _ = _upright_leg_with_tip_at(hole + [0.002, 0.0, 0.0])
+    assert tae.insertion_assist_offset(leg2, top, tip_in_leg, engaged=False) is None
+    # 6 cm off, or 5 cm above the board, or leaning 20 deg: not the operator's to fix
+    leg3, _ = _upright_leg_with_tip_at(hole + [0.06, 0.0, 0.0])
+    assert tae.insertion_assist_offset(leg3, top, tip_in_leg, engaged=False) is None
+    leg4, _ = _upright_leg_with_tip_at(hole + [0.02, 0.0, 0.05])
+    assert tae.insertion_assist_offset(leg4, top, tip_in_leg, engaged=False) is None
+    leg5 = leg.copy()
+    a = np.deg2rad(20.0)
+    leg5[3:] = [np.sin(a / 2), 0, 0, np.cos(a / 2)]
+    leg5[:3] = hole + [0.02, -0.01, 0.0] - quat_to_matrix(leg5[3:]) @ tip_in_leg
+    assert tae.insertion_assist_offset(leg5, top, tip_in_leg, engaged=False) is None
+
+
+def test_table_summary_counts_fails_and_averages_assists_of_successes():
+    def r(ok, n):
+        return {"success": ok, "assists": n, "verdict": "", "replay_message": "", "assist_moves": []}
+
+    trials = [{"index": 1, "group": "straight", "methods": {"fsa-split": {"with_assists": r(True, 1)},
+                                                            "fsa-ic": {"with_assists": r(True, 2)}}},
+              {"index": 2, "group": "far_away", "methods": {"fsa-split": {"with_assists": r(False, 3)},
+                                                            "fsa-ic": {"with_assists": r(True, 1)}}},
+              {"index": 3, "group": "difficult_angle", "methods": {"fsa-split": {"with_assists": r(True, 2)},
+                                                                   "fsa-ic": {"with_assists": r(True, 0)}}}]
+    s = tae.summarise(trials, ["fsa-split", "fsa-ic"], "with_assists")
+    assert s["fsa-split"] == {"successes": 2, "trials": 3, "average_assists": 1.5}
+    assert s["fsa-ic"] == {"successes": 3, "trials": 3, "average_assists": 1.0}
+    md = "\n".join(tae.table_markdown(trials, ["fsa-split", "fsa-ic"], "with_assists", "t"))
+    assert "| 2 | far_away | Fail | 1 |" in md and "| **successes** | | 2 / 3 | 3 / 3 |" in md
+
+
+def test_operator_counts_its_moves_in_the_simulator_and_stops_at_its_limit():
+    from lfd_sim_bridge.scene import load_scene
+    from lfd_sim_bridge.sim import Pr2Sim
+
+    op = tae.SimulatedOperator(max_assists=1)
+    with Pr2Sim(load_scene("table_assembly"), seed=0) as sim:
+        before = sim.object_poses()["leg"]
+        op._move_body(sim, "leg", np.array([0.03, -0.02]), "test")
+        after = sim.object_poses()["leg"]
+        assert np.allclose(after[:2] - before[:2], [0.03, -0.02], atol=1e-6) and op.count == 1
+        assert op.moves[0]["distance_m"] == pytest.approx(np.hypot(0.03, 0.02), abs=1e-4)
+        assert not op._allowed()                       # max_assists reached: no further moves
+        tool = sim.to_torso(sim._link_world(sim._tool[0]))
+        op.before_close(sim, 0)                        # nothing happens once the limit is reached
+        assert op.count == 1 and np.allclose(sim.object_poses()["leg"], after) and tool is not None
+    assert not tae.SimulatedOperator(enabled=False)._allowed()
