@@ -451,10 +451,12 @@ class SimBridgeNode(Node):
         n, arm = 0, 0
         phases = {"task_name": request.task_name, "variant": request.variant, "seed": seed, "speed": speed, "motions": []}
         while True:
+            # planned from the present state without holding the physics (the arms are idle, the
+            # joint states keep flowing; PyBullet calls are atomic under the GIL)
+            m = next(motions, None)
+            if m is None:
+                break
             with self._lock:
-                m = next(motions, None)
-                if m is None:
-                    break
                 arm = int(m.arm)
                 self._teacher_arm = arm
                 self.arm_pub.publish(UInt8(data=arm))

@@ -133,8 +133,8 @@ class _Ctx:
         self.t = float(m.times[-1])
         return m
 
-    def reachable(self, arm, pose, seed=None) -> bool:
-        return self.kin.ik(arm, pose, self.q(arm) if seed is None else seed, restarts=3).ok
+    def reachable(self, arm, pose, seed=None, restarts: int = 3) -> bool:
+        return self.kin.ik(arm, pose, self.q(arm) if seed is None else seed, restarts=restarts).ok
 
 
 def _with_z(p, dz):
@@ -180,11 +180,11 @@ def _farthest_reach(ctx, arm, target, above: float) -> np.ndarray:
     orientation) that the arm reaches: fully extended, short of a too-far grasp point."""
     sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y, target[2]])
     lo, hi = 0.3, 1.0
-    for _ in range(12):
+    for _ in range(9):                   # to 1.4 mm of the line's length
         mid = 0.5 * (lo + hi)
         p = target.copy()
         p[:3] = sh + mid * (target[:3] - sh)
-        if ctx.reachable(arm, p) and ctx.reachable(arm, _with_z(p, above)):
+        if ctx.reachable(arm, p, restarts=1) and ctx.reachable(arm, _with_z(p, above), restarts=1):
             lo = mid
         else:
             hi = mid
