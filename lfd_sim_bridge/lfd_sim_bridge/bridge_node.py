@@ -17,6 +17,9 @@ Publishes
   ``fiducial_noise`` false, the ground-truth poses of all objects (no rendering; for fast tests);
   ``/fiducials/ground_truth`` (ObjectPoseArray, ``ground_truth_hz`` in sim time): the true poses
   of all objects, for judging trials (no rendering, so a high rate is cheap);
+  ``/fiducials/rejected`` (ObjectPoseArray, diagnostics): markers that were detected but dropped
+  because their reprojection error exceeds ``fiducial_max_reprojection_error`` (the error in
+  each ObjectPose), so that an object in view is never silently discarded;
   ``/lfd/execution_status`` (lfd_msgs/ExecutionStatus) when a trajectory starts and ends;
   ``/lfd/active_arm`` (std_msgs/UInt8) while the scripted teacher moves an arm: when each of
   its motions starts and with every fiducial frame after that (the real PR2's teacher presses a
@@ -39,10 +42,12 @@ Services ``/lfd/stop`` (std_srvs/Trigger: hold at once, ends any trajectory or t
 Parameters: ``scene`` (built-in name or YAML path), ``physics_hz`` (240), ``joint_state_hz``
 (50), ``fiducial_hz`` (5), ``ground_truth_hz`` (0 = the same as ``fiducial_hz``), ``gui`` (false),
 ``seed`` (0; the teacher's default seed), ``real_time_factor`` (0 = as fast as possible, 1 = real time), ``fiducial_noise`` (true),
-``fiducial_max_reprojection_error`` (0.3 px: detections whose mean corner reprojection error is
-larger are dropped. A marker partly hidden by the arm can still be decoded with mislocated
-corners, and its pose is then off by centimetres; in the whiteboard demonstrations such
-detections had 0.16-1.8 px while every good one had <= 0.17 px at the scenes' 640x480 camera).
+``fiducial_max_reprojection_error`` (0.7 px, :data:`lfd_sim_bridge.fiducials.DEFAULT_MAX_REPROJECTION_ERROR`:
+detections whose mean corner reprojection error is larger are dropped, and published on
+``/fiducials/rejected``. A marker partly hidden by the arm can still be decoded with mislocated
+corners, and its pose is then off by centimetres. Chosen from pose errors measured against ground
+truth over the workspace (``benchmarks/bench_fiducial_limit.py``): 1.5 x the largest error of a
+good detection in plain view (0.46 px); the earlier 0.3 px dropped objects in plain view).
 """
 from __future__ import annotations
 
@@ -120,7 +125,10 @@ class SimBridgeNode(Node):
         self.seed = int(self.declare_parameter("seed", 0).value)
         self.real_time_factor = float(self.declare_parameter("real_time_factor", 0.0).value)
         self.fiducial_noise = bool(self.declare_parameter("fiducial_noise", True).value)
-        self.max_reprojection_error = float(self.declare_parameter("fiducial_max_reprojection_error", 0.3).value)
+        from lfd_sim_bridge.fiducials import DEFAULT_MAX_REPROJECTION_ERROR
+
+        self.max_reprojection_error = float(self.declare_parameter("fiducial_max_reprojection_error",
+                                                                   DEFAULT_MAX_REPROJECTION_ERROR).value)
         for name, v in (("physics_hz", self.physics_hz), ("joint_state_hz", self.joint_state_hz), ("fiducial_hz", self.fiducial_hz)):
             if not v > 0:
                 raise DataError(f"parameter {name} must be positive, got {v}")
@@ -148,6 +156,7 @@ class SimBridgeNode(Node):
         self.js_pub = self.create_publisher(JointState, "/joint_states", qos)
         self.fid_pub = self.create_publisher(ObjectPoseArray, "/fiducials", qos)
         self.gt_pub = self.create_publisher(ObjectPoseArray, "/fiducials/ground_truth", qos)
+        self.rejected_pub = self.create_publisher(ObjectPoseArray, "/fiducials/rejected", qos)   # diagnostics
         self.status_pub = self.create_publisher(ExecutionStatus, "/lfd/execution_status", 10)
         self.arm_pub = self.create_publisher(UInt8, "/lfd/active_arm", 10)
         self.phases_pub = self.create_publisher(
@@ -256,11 +265,16 @@ class SimBridgeNode(Node):
 
                 self._detector = FiducialDetector.for_scene(self.sim.scene, K,
                                                             max_reprojection_error=self.max_reprojection_error)
-            seen = [(d.object_id, d.marker_id, d.pose, d.reprojection_error) for d in self._detector.detect(rgb, cam)]
+            rejected: list = []
+            seen = [(d.object_id, d.marker_id, d.pose, d.reprojection_error)
+                    for d in self._detector.detect(rgb, cam, rejected=rejected)]
         except (ValueError, RuntimeError, ImportError) as exc:  # a failed render must not stop the physics
             self.get_logger().error(f"fiducial detection failed: {exc}", throttle_duration_sec=5.0)
             return
         self.fid_pub.publish(self._object_pose_array(t, seen))
+        if rejected:   # seen, but dropped for their reprojection error: said, not silently discarded
+            self.rejected_pub.publish(self._object_pose_array(
+                t, [(d.object_id, d.marker_id, d.pose, d.reprojection_error) for d in rejected]))
 
     def _sim_time_wait(self, done, stop: threading.Event, poll: float = 0.002) -> bool:
         """Block (wall time) until ``done()`` is true (checked under the lock); False if stopped."""

@@ -68,6 +68,16 @@ def write_marker_textures(directory: str | Path, ids: Iterable[int] = range(50),
     return out
 
 
+# The bridge's default limit on a detection's mean corner reprojection error (px), from
+# benchmarks/bench_fiducial_limit.py (choose_reprojection_limit): 1.5 x the largest error of the
+# good detections (pose within 1 cm / 5 deg of ground truth) of objects in plain view over a grid of
+# poses across the workspace of both scenes, 0.46 px -> 0.69 px. It kept all 1183 good detections
+# (plain view and during teacher demonstrations) and dropped 13 of the 24 bad ones (markers partly
+# hidden by an arm, 11-99 mm off; the 11 kept were off by up to 62 mm). The earlier 0.3 px dropped
+# valid detections in plain view (0.33-0.46 px around the red block at (0.63, 0.23), yaw 15 deg).
+DEFAULT_MAX_REPROJECTION_ERROR = 0.7
+
+
 @dataclass
 class Detection:
     object_id: str
@@ -157,15 +167,24 @@ class FiducialDetector:
         cands = self.marker_pose_candidates(corners, size)
         return cands[0] if cands else (None, np.inf)
 
-    def detect(self, rgb: np.ndarray, camera_pose_in_torso) -> list[Detection]:
-        """Object poses (torso frame) for every known marker visible in ``rgb``."""
+    def detect(self, rgb: np.ndarray, camera_pose_in_torso, rejected: list | None = None) -> list[Detection]:
+        """Object poses (torso frame) for every known marker visible in ``rgb``.
+
+        Markers whose best reprojection error exceeds ``max_reprojection_error`` are not returned;
+        with a ``rejected`` list they are appended to it (as Detections, their error included), so
+        that a caller can say an object was seen and why it was dropped.
+        """
         cam = np.asarray(camera_pose_in_torso, float)
         out = []
         for corners, mid in zip(*self.detect_markers(rgb)):
             cands = self.marker_pose_candidates(corners, self.marker_sizes[mid])
-            if not cands or not np.isfinite(cands[0][1]) or cands[0][1] > self.max_reprojection_error:
-                continue
             oid, offset = self.objects.get(mid, (f"marker_{mid}", np.array([0, 0, 0, 0, 0, 0, 1.0])))
+            if not cands or not np.isfinite(cands[0][1]) or cands[0][1] > self.max_reprojection_error:
+                if rejected is not None and cands:
+                    pc, e = cands[0]
+                    rejected.append(Detection(oid, mid, pose_compose(pose_compose(cam, pc), pose_inverse(offset)), e,
+                                              pose_compose(cam, pc), corners))
+                continue
             poses = [(pose_compose(pose_compose(cam, pc), pose_inverse(offset)), pose_compose(cam, pc), e)
                      for pc, e in cands]
             choice = poses[0]
@@ -179,3 +198,24 @@ class FiducialDetector:
             self._last[mid] = obj_t
             out.append(Detection(oid, mid, obj_t, err, marker_t, corners))
         return out
+
+
+def choose_reprojection_limit(reprojection_errors, position_errors, angle_errors_deg, plain_view,
+                              position_tolerance: float = 0.010, angle_tolerance_deg: float = 5.0,
+                              margin: float = 1.5) -> float:
+    """The reprojection-error limit (px) from detections measured against ground truth.
+
+    A valid object in plain view must never be discarded: the limit is ``margin`` times the
+    largest reprojection error of the good detections (pose within ``position_tolerance`` m and
+    ``angle_tolerance_deg``) of objects in plain view (``plain_view`` True: the static grid over
+    the workspace). Detections of markers partly hidden by an arm have errors from below that up
+    to several pixels, so the limit drops those above it and no limit could drop them all without
+    discarding objects in plain view (``benchmarks/bench_fiducial_limit.py`` prints both).
+    """
+    err = np.asarray(reprojection_errors, float)
+    good = ((np.asarray(position_errors, float) <= position_tolerance)
+            & (np.asarray(angle_errors_deg, float) <= angle_tolerance_deg))
+    ref = err[good & np.asarray(plain_view, bool)]
+    if not len(ref):
+        raise ValueError("choose_reprojection_limit: no good detection of an object in plain view")
+    return float(margin * ref.max())

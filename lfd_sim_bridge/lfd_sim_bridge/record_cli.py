@@ -33,6 +33,7 @@ import random
 import sys
 import time
 
+OBJECT_WAIT_S = 120.0   # how long a recording waits for the robot's joint states and every task object to be seen
 TASKS = ("pick_and_place", "whiteboard", "table_assembly")
 
 
@@ -352,16 +353,18 @@ def run(args: argparse.Namespace) -> int:
             req = StartRecording.Request(task_name=args.task, demo_id=demo_id, bag_path=str((args.out / demo_id).resolve()),
                                          required_objects=required, active_arm=0,
                                          is_correction=bool(args.correction or args.correction_after))
-            deadline = time.monotonic() + 120
+            deadline = time.monotonic() + OBJECT_WAIT_S
+            waited = False
             while True:
                 r = _call(node, start_rec, req, 30, watch)
                 if r.success or "have not been seen" not in r.message and "no /joint_states" not in r.message:
                     break
                 if time.monotonic() > deadline:
+                    waited = True
                     break
                 time.sleep(0.5)
             if not r.success:
-                raise RuntimeError(f"{demo_id}: {r.message}")
+                raise RuntimeError(f"{demo_id}: {r.message}" + (f" (waited {OBJECT_WAIT_S:.0f} s)" if waited else ""))
             seed = args.seed + args.index_start - 1 + i
             teacher_phases.clear()
             recording[:] = [demo_id]

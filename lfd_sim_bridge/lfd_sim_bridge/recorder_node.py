@@ -105,6 +105,8 @@ class DemoRecorderNode(Node):
         qos = QoSProfile(depth=10000)
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, qos, callback_group=topics)
         self.create_subscription(ObjectPoseArray, "/fiducials", self._on_fiducials, qos, callback_group=topics)
+        self._rejections: dict[str, tuple[int, float]] = {}   # object id -> (stamp, reprojection error px) of its last drop
+        self.create_subscription(ObjectPoseArray, "/fiducials/rejected", self._on_rejected, 10, callback_group=topics)
         self.create_subscription(UInt8, "/lfd/active_arm", self._on_active_arm, qos, callback_group=topics)
         self.create_service(StartRecording, "/lfd/start_recording", self._start, callback_group=services)
         self.create_service(StopRecording, "/lfd/stop_recording", self._stop, callback_group=services)
@@ -252,6 +254,23 @@ class DemoRecorderNode(Node):
             # states, which times the active-arm events.
             self._bag_write("/fiducials", msg, min(t, self._latest_js_ns) if self._latest_js_ns is not None else t)
 
+    def _on_rejected(self, msg: ObjectPoseArray) -> None:
+        t = time_from_msg(msg.header.stamp)
+        with self._lock:
+            for o in msg.objects:
+                self._rejections[o.object_id] = (t, float(o.reprojection_error))
+
+    def _why_missing(self, oid: str) -> str:
+        """Why a required object does not count as seen (lock held)."""
+        seen = self._sightings.get(oid)
+        dropped = self._rejections.get(oid)
+        if dropped is not None and (seen is None or dropped[0] >= seen[0]):
+            return (f"{oid}: detected but rejected by the bridge, reprojection error {dropped[1]:.2f} px "
+                    f"over its fiducial_max_reprojection_error")
+        if seen is not None:
+            return f"{oid}: last seen {(self._latest_js_ns - seen[0]) * 1e-9:.1f} s ago"
+        return f"{oid}: not detected"
+
     def _on_active_arm(self, msg: UInt8, info) -> None:
         with self._lock:
             if self._session is None or self._after_stop(info) or self._before_start(info):
@@ -306,7 +325,7 @@ class DemoRecorderNode(Node):
             if missing:
                 response.message = (f"not starting: task objects {missing} have not been seen on /fiducials yet"
                                     f"{f' (within {self.max_sighting_age:g} s)' if self.max_sighting_age > 0 else ''} "
-                                    f"(seen: {sorted(self._sightings)})")
+                                    f"({'; '.join(self._why_missing(o) for o in missing)}; seen: {sorted(self._sightings)})")
                 return response
             demo_id = request.demo_id or self._new_demo_id(request.task_name)
             if demo_id in self._used_ids:

@@ -135,3 +135,55 @@ def test_bad_images():
         det.detect(np.zeros((48, 64, 3), np.float32), np.array([0, 0, 0, 0, 0, 0, 1.0]))
     with pytest.raises(ValueError, match="K must be 3x3"):
         FiducialDetector(np.eye(2), {1: 0.03})
+
+
+def test_reprojection_limit_is_chosen_from_pose_errors_in_plain_view():
+    from lfd_sim_bridge.fiducials import choose_reprojection_limit
+
+    err = [0.10, 0.20, 0.05, 0.60, 0.15]
+    pos = [0.002, 0.004, 0.030, 0.050, 0.001]       # the third and fourth are bad (3 and 5 cm off)
+    ang = [1.0, 1.0, 1.0, 1.0, 8.0]                 # the fifth is bad (8 deg)
+    plain = [True, True, True, False, True]
+    assert choose_reprojection_limit(err, pos, ang, plain, margin=1.5) == pytest.approx(0.30)
+    with pytest.raises(ValueError, match="no good detection of an object in plain view"):
+        choose_reprojection_limit(err, pos, ang, [False] * 5)
+
+
+def test_objects_in_plain_view_over_the_workspace_are_reported_not_dropped():
+    """A grid of block poses across the table (the configuration of issue 14 included): with the
+    bridge's limit every block is detected within 1 cm; a marker dropped for its reprojection error
+    is still reported (the bridge publishes those on /fiducials/rejected)."""
+    from lfd_sim_bridge.fiducials import DEFAULT_MAX_REPROJECTION_ERROR
+    from lfd_sim_bridge.scene import check_configuration
+
+    base = load_scene("pick_and_place")
+    sim = Pr2Sim(base, seed=3)
+    try:
+        det = FiducialDetector.for_scene(base, sim.camera_matrix(), max_reprojection_error=DEFAULT_MAX_REPROJECTION_ERROR)
+        strict = FiducialDetector.for_scene(base, sim.camera_matrix(), max_reprojection_error=1e-4)
+        issue = {"red_block": {"position": [0.63, 0.23], "yaw_deg": 15}, "green_block": {"position": [0.61, 0.08], "yaw_deg": 15}}
+        configs = [issue]
+        for x in (0.58, 0.78):
+            for y, yaw in ((-0.05, -25), (0.12, 0), (0.35, 30)):
+                configs.append({"red_block": {"position": [x, y], "yaw_deg": yaw},
+                                "green_block": {"position": [x, y - 0.17 if y > 0 else y + 0.17], "yaw_deg": -yaw}})
+        seen = 0
+        for cfg in configs:
+            sim.reset(check_configuration(base.with_object_poses(cfg)))
+            sim.step(24)
+            rgb, K, cam = sim.render_head_camera()
+            dropped = []
+            dets = det.detect(rgb, cam, rejected=dropped)
+            assert dropped == [], (cfg, [(d.object_id, d.reprojection_error) for d in dropped])   # nothing in view dropped
+            errors = _errors(sim, dets)
+            assert all(pos <= 0.010 for pos, _ in errors.values()), (cfg, errors)
+            seen += len(errors)
+            if cfg is issue:
+                assert sorted(errors) == ["green_block", "red_block"]
+            rejected = []
+            assert strict.detect(rgb, cam, rejected=rejected) == []
+            assert sorted(d.object_id for d in rejected) == sorted(errors)   # reported, with their error
+            assert all(d.reprojection_error > 1e-4 for d in rejected)
+        assert seen >= 2 * len(configs) - 4   # (a block at the edge of the camera's view may be out of it)
+    finally:
+        sim.close()

@@ -458,7 +458,7 @@ def test_a_robot_that_goes_silent_interrupts_the_recording_and_says_so(ros_node,
     """The robot driver dies mid-recording (its joint states stop): the recorder says so at once on
     /lfd/recorder/status (within its joint_state_timeout), keeps what it recorded, marks the bag
     interrupted, /lfd/stop_recording answers success=False with the reason, and `lfd bag check`
-    fails the bag."""
+    fails the bag. (Before: a required object the bridge saw but rejected is named as such.)"""
     import json
 
     from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -476,9 +476,18 @@ def test_a_robot_that_goes_silent_interrupts_the_recording_and_says_so(ros_node,
     start = ros_node.create_client(StartRecording, "/lfd/start_recording")
     stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
     _ready(ros_node, start, stop)
+    from lfd_msgs.msg import ObjectPose, ObjectPoseArray
+
+    rejected_pub = ros_node.create_publisher(ObjectPoseArray, "/fiducials/rejected", 10)
     robot = FakeRobot(ros_node)
     try:
         spin_until(ros_node, None, 0.5)
+        # an object seen but dropped by the bridge: the refusal says so, with its error
+        rejected_pub.publish(ObjectPoseArray(objects=[ObjectPose(object_id="green_block", marker_id=11, reprojection_error=0.36)]))
+        spin_until(ros_node, None, 0.3)
+        r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place", demo_id="unseen",
+                                                                 required_objects=["green_block"]), 10)
+        assert not r.success and "green_block: detected but rejected by the bridge, reprojection error 0.36 px" in r.message, r.message
         r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place", demo_id="silent"), 10)
         assert r.success, r.message
         assert spin_until(ros_node, lambda: status and status[-1].get("state") == "recording", 5)
