@@ -83,6 +83,10 @@ def graph(demo_run, tmp_path_factory, ros_context):
         NodeProcess("lfd_executive", "dmp_planner_node"),
         NodeProcess("lfd_executive", "learning_node"),
         NodeProcess("lfd_executive", "executive_node", parameters={"model_dir": str(model), "corrections_dir": str(work / "corrections")}),
+        # the stage nodes learning_node composes for the relearn
+        NodeProcess("lfd_segmentation", "segmentation_node"),
+        NodeProcess("lfd_frames", "frame_detection_node"),
+        NodeProcess("lfd_fsa", "fsa_node"),
     ]
     try:
         procs[0].wait_for(node, services=["/lfd/reset_scene"], actions=["/lfd/execute_trajectory"], timeout=90)

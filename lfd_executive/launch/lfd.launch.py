@@ -1,8 +1,10 @@
-"""The whole lfd graph, as ``lfd demo`` starts it: robot, recorder, DMP planner, learning, executive.
+"""The whole lfd graph, as ``lfd demo`` starts it: robot, recorder, the stage nodes, learning, executive.
+
+learning_node composes the stage nodes over DDS (segmentation_node, frame_detection_node,
+dmp_planner_node, fsa_node), so every one of them is started.
 
     ros2 launch lfd_executive lfd.launch.py                        # simulated PR2 (headless)
     ros2 launch lfd_executive lfd.launch.py sim:=false             # a real PR2's drivers provide the robot topics
-    ros2 launch lfd_executive lfd.launch.py stage_services:=true   # also /lfd/segment, /lfd/detect_frames, /lfd/build_fsa
     ros2 service call /lfd/learn_task lfd_msgs/srv/LearnTask "{bag_paths: ['bags/pick_and_place'], model_dir: '/tmp/pp_model', seed: 0}"
     ros2 service call /lfd/replay lfd_msgs/srv/Replay "{model_dir: '/tmp/pp_model', method: 'fsa-split'}"
 
@@ -33,11 +35,11 @@ def generate_launch_description():
         ("chains", "10", "BP-AR-HMM chains of learning_node (thesis: 10)"),
         ("iterations", "1000", "sweeps per chain of learning_node (thesis: 1000)"),
         ("seed", "0", "learning seed when a request gives -1"),
+        ("jobs", "0", "chain processes of segmentation_node (0: one per CPU core)"),
         ("method", "fsa-split", "executive's default sequencing method: fsa-split, fsa-basic, asm, fixed-order"),
-        ("stage_services", "false", "also start segmentation_node, frame_detection_node and fsa_node"),
     ]
     c = LaunchConfiguration
-    sim, stages = IfCondition(c("sim")), IfCondition(c("stage_services"))
+    sim = IfCondition(c("sim"))
     return LaunchDescription([
         *[DeclareLaunchArgument(name, default_value=value, description=text) for name, value, text in arguments],
         Node(package="lfd_sim_bridge", executable="sim_bridge_node", name="sim_bridge", output="screen", condition=sim,
@@ -51,9 +53,9 @@ def generate_launch_description():
                           "seed": _typed("seed", int)}]),
         Node(package="lfd_executive", executable="executive_node", name="executive_node", output="screen",
              parameters=[{"corrections_dir": _typed("corrections_dir", str), "method": _typed("method", str)}]),
+        # the stage nodes learning_node composes
         Node(package="lfd_segmentation", executable="segmentation_node", name="segmentation_node", output="screen",
-             condition=stages),
-        Node(package="lfd_frames", executable="frame_detection_node", name="frame_detection", output="screen",
-             condition=stages),
-        Node(package="lfd_fsa", executable="fsa_node", name="fsa_node", output="screen", condition=stages),
+             parameters=[{"jobs": _typed("jobs", int)}]),
+        Node(package="lfd_frames", executable="frame_detection_node", name="frame_detection", output="screen"),
+        Node(package="lfd_fsa", executable="fsa_node", name="fsa_node", output="screen"),
     ])

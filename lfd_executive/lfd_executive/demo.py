@@ -1,8 +1,9 @@
 """``lfd demo``: the main job, on the built-in simulated default.
 
 Brings the graph up as separate processes over DDS (sim_bridge_node, demo_recorder_node,
-dmp_planner_node, learning_node, executive_node), learns the task from the shipped bags through
-the learning node (segmentation -> frames -> DMPs -> FSA), then replays it in novel
+dmp_planner_node, segmentation_node, frame_detection_node, fsa_node, learning_node,
+executive_node), learns the task from the shipped bags through the learning node, which composes
+the stage nodes (segmentation -> frames -> DMPs -> FSA), then replays it in novel
 configurations (thesis Fig. 4.1, bottom row), judges every trial physically from the simulator's
 ground truth, and writes ``report.md`` (figures + trial table) and ``report.json``.
 
@@ -110,13 +111,20 @@ class Graph:
             start("lfd_sim_bridge", "sim_bridge_node", scene=scene, gui=gui, **(bridge or {})),
             start("lfd_sim_bridge", "demo_recorder_node", bag_dir=str(out / "corrections")),
             start("lfd_executive", "dmp_planner_node"),
+            # the stage nodes learning_node composes over DDS (with dmp_planner_node)
+            start("lfd_segmentation", "segmentation_node"),
+            start("lfd_frames", "frame_detection_node"),
+            start("lfd_fsa", "fsa_node"),
             start("lfd_executive", "learning_node", **(learning or {})),
             start("lfd_executive", "executive_node", corrections_dir=str(out / "corrections")),
         ]
         waits = {
             "sim_bridge_node": dict(services=["/lfd/reset_scene", "/lfd/stop"], actions=["/lfd/execute_trajectory"]),
             "demo_recorder_node": dict(services=["/lfd/start_recording"]),
-            "dmp_planner_node": dict(services=["/lfd/plan_dmp"]),
+            "dmp_planner_node": dict(services=["/lfd/plan_dmp", "/lfd/learn_dmp"]),
+            "segmentation_node": dict(actions=["/lfd/segment"]),
+            "frame_detection_node": dict(services=["/lfd/detect_frames"]),
+            "fsa_node": dict(services=["/lfd/build_fsa"]),
             "learning_node": dict(services=["/lfd/learn_task"]),
             "executive_node": dict(services=["/lfd/replay", "/lfd/interrupt"]),
         }

@@ -18,7 +18,8 @@ def dmp_to_msg(dmp: CartesianDmp) -> DmpParameters:
                          alpha=float(dmp.alpha), tau=float(dmp.tau), forcing_dimensions=FORCING_DIMENSIONS,
                          weights=[float(w) for w in dmp.weights.reshape(-1)], start_pose=pose_to_msg(dmp.start_pose),
                          goal_pose=pose_to_msg(dmp.goal_pose), start_gripper=float(dmp.start_gripper),
-                         goal_gripper=float(dmp.goal_gripper), demo_duration=float(dmp.demo_duration))
+                         goal_gripper=float(dmp.goal_gripper), demo_duration=float(dmp.demo_duration),
+                         demo_start_velocity=Twist(linear=_vec(dmp.demo_start_velocity[:3]), angular=_vec(dmp.demo_start_velocity[3:])))
 
 
 def dmp_from_msg(m) -> CartesianDmp:
@@ -28,9 +29,10 @@ def dmp_from_msg(m) -> CartesianDmp:
                         "(3 position, 3 orientation, 1 gripper)")
     if int(m.num_bases) < 1 or len(m.weights) != FORCING_DIMENSIONS * int(m.num_bases):
         raise DataError(f"DMP has {len(m.weights)} weights for {m.forcing_dimensions} x {m.num_bases} (empty or unlearned DMP?)")
+    v = m.demo_start_velocity
     return CartesianDmp(m.basis, int(m.num_bases), m.k_gain, m.d_gain, m.alpha, m.tau, np.asarray(m.weights, float),
                         pose_from_msg(m.start_pose), pose_from_msg(m.goal_pose), m.start_gripper, m.goal_gripper,
-                        m.demo_duration)
+                        m.demo_duration, [v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z])
 
 
 def _vec(v) -> Vector3:

@@ -3,6 +3,10 @@
 Thesis Algorithm 5 steps 1-4 (and Algorithm 4 steps 1-3): segment with the BP-AR-HMM (per arm,
 forced breaks at arm switches), detect each segment's coordinate frame, learn a DMP for every
 segment, build the FSA and split it semantically. Pure core: no rclpy.
+
+Who runs each stage is the ``stages`` argument (:mod:`lfd_executive.stages`): the cores in this
+process (default, ``lfd learn``) or the stage nodes over DDS (learning_node:
+:class:`lfd_executive.stage_clients.GraphStages`); the composition here is the same for both.
 """
 from __future__ import annotations
 
@@ -46,10 +50,17 @@ class LearningCancelled(RuntimeError):
 
 def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
                progress: Callable[[LearningProgress], None] | None = None,
-               cancel: threading.Event | None = None, task_name: str = "") -> TaskModel:
-    """Learn a task model from demonstrations (Algorithm 5 steps 1-4)."""
-    from lfd_segmentation import SegmentationCancelled, SegmentationConfig, segment_demonstrations
+               cancel: threading.Event | None = None, task_name: str = "", stages=None) -> TaskModel:
+    """Learn a task model from demonstrations (Algorithm 5 steps 1-4).
 
+    ``stages``: who runs segmentation, frames, DMPs and the FSA (:mod:`lfd_executive.stages`;
+    default: in this process). Input and stages are checked before any work.
+    """
+    from lfd_segmentation import SegmentationCancelled, SegmentationConfig
+
+    from lfd_executive.stages import InProcessStages
+
+    stages = stages or InProcessStages()
     config = config or LearningConfig()
     report = progress or (lambda p: None)
     if not demos:
@@ -63,6 +74,7 @@ def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
         if d.object_ids != objects:
             raise DataError(f"demonstration {d.demo_id!r} has objects {d.object_ids}, others {objects}")
     task_name = task_name or demos[0].task_name
+    stages.check()      # every stage reachable, before the long work
 
     def check_cancel():
         if cancel is not None and cancel.is_set():
@@ -85,23 +97,24 @@ def learn_task(demos: list[Demonstration], config: LearningConfig | None = None,
 
     report(LearningProgress("segment", 0.0, f"segmenting {len(demos)} demonstrations"))
     try:
-        segmentation = segment_demonstrations(demos, seg_config, progress=seg_progress, cancel=cancel)
+        segmentation = stages.segment(demos, seg_config, progress=seg_progress, cancel=cancel)
     except SegmentationCancelled as exc:
         raise LearningCancelled(str(exc)) from exc
     check_cancel()
 
-    return model_from_segmentation(demos, segmentation, config, progress=report, cancel=cancel, task_name=task_name)
+    return model_from_segmentation(demos, segmentation, config, progress=report, cancel=cancel, task_name=task_name,
+                                   stages=stages)
 
 
 def model_from_segmentation(demos: list[Demonstration], segmentation, config: LearningConfig | None = None,
                             progress: Callable[[LearningProgress], None] | None = None,
-                            cancel: threading.Event | None = None, task_name: str = "") -> TaskModel:
+                            cancel: threading.Event | None = None, task_name: str = "", stages=None) -> TaskModel:
     """Algorithm 5 steps 2-4 on a given segmentation: coordinate frames, a DMP per segment, the FSA."""
-    from lfd_executive.dmp import CartesianDmp
-    from lfd_frames import detect_frames
-    from lfd_fsa import build_fsa, semantic_split
     from lfd_fsa.sequencing import MIN_EXEMPLAR_LENGTH
 
+    from lfd_executive.stages import InProcessStages
+
+    stages = stages or InProcessStages()
     config = config or LearningConfig()
     report = progress or (lambda p: None)
 
@@ -111,30 +124,27 @@ def model_from_segmentation(demos: list[Demonstration], segmentation, config: Le
 
     # 2. coordinate frames
     report(LearningProgress("frames", 0.8, "detecting coordinate frames"))
-    kwargs = {"distance_threshold": config.frame_threshold} if config.frame_threshold > 0 else {}
-    segmentation, decisions = detect_frames(demos, segmentation, **kwargs)
+    segmentation, decisions = stages.detect_frames(demos, segmentation, config.frame_threshold)
     check_cancel()
 
     # 3. a DMP per segment (exemplar)
     report(LearningProgress("dmp", 0.85, "learning a DMP per segment"))
     by_id = {d.demo_id: d for d in demos}
-    dmps = {}
-    dmp_kwargs = {"basis": config.dmp_basis}
-    if config.dmp_num_bases:
-        dmp_kwargs["num_bases"] = config.dmp_num_bases
+    keys, trajectories = [], []
     for seg in segmentation.segments():
         d = by_id[seg.demo_id]
         sl = slice(seg.start, seg.end + 1)
         if seg.length < MIN_EXEMPLAR_LENGTH:
             continue  # too short for a DMP; the sequencers skip such exemplars (lfd_fsa)
-        dmp = CartesianDmp.fit(d.times[sl] - d.times[seg.start], d.ee_pose(seg.arm)[sl], d.gripper(seg.arm)[sl], **dmp_kwargs)
-        dmps[exemplar_key(seg)] = dmp.to_dict()
+        keys.append(exemplar_key(seg))
+        trajectories.append((d.times[sl] - d.times[seg.start], d.ee_pose(seg.arm)[sl], d.gripper(seg.arm)[sl]))
+    learned = stages.learn_dmps(trajectories, config.dmp_basis, config.dmp_num_bases, cancel=cancel)
     check_cancel()
+    dmps = dict(zip(keys, learned))
 
     # 4. FSA and semantic splitting
     report(LearningProgress("fsa", 0.9, "building the FSA and splitting it semantically"))
-    fsa_basic = build_fsa(demos, segmentation)
-    fsa_split = semantic_split(fsa_basic)
+    fsa_basic, fsa_split = stages.build_fsa(demos, segmentation)
     return TaskModel(task_name=task_name or demos[0].task_name, demonstrations=list(demos), segmentation=segmentation,
                      frame_decisions=[_decision_dict(x) for x in decisions], dmps=dmps,
                      fsa_basic=fsa_basic, fsa_split=fsa_split, seed=config.seed, config=asdict(config))

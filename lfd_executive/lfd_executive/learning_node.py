@@ -4,11 +4,24 @@
 - action ``/lfd/learn_task`` (lfd_msgs/action/LearnTask) with progress feedback and cancel;
 - progress on ``/lfd/learning/progress`` (lfd_msgs/msg/Progress) while it works.
 
+The node orchestrates; the stage nodes do the work, over DDS (as Nav2's bt_navigator drives
+planner_server and controller_server; :mod:`lfd_executive.stage_clients`): segmentation_node
+(action ``/lfd/segment``: its feedback is relayed as learning progress, a cancel is passed on),
+frame_detection_node (``/lfd/detect_frames``), dmp_planner_node (``/lfd/learn_dmp``), fsa_node
+(``/lfd/build_fsa``). This node writes the model directory (aside, swapped in when complete: a
+failed job leaves nothing half-written). A stage node that is missing (looked for up to
+``stage_wait_timeout`` s before any work), goes away, refuses or fails ends the job with a
+message naming the stage. The job's BP-AR-HMM model settings are this node's parameters, sent
+with the segment goal (so the model does not depend on segmentation_node's parameters; its
+``jobs`` says how many chain processes it uses). ``lfd learn`` runs the same composition in
+one process (:mod:`lfd_executive.stages`): same inputs and seed, same model.
+
 One learning job at a time: a request while busy is rejected with the reason.
 """
 from __future__ import annotations
 
 import threading
+import time
 
 from lfd_msgs.action import LearnTask as LearnTaskAction
 from lfd_msgs.msg import Progress
@@ -25,6 +38,7 @@ from lfd_data.node_runner import ExclusiveJob, answer_errors, finish_goal, spin_
 from lfd_segmentation.config import MODEL_PARAMETERS, config_from_parameters, parameter_defaults
 
 from lfd_executive.learning import LearningCancelled, LearningConfig, LearningProgress, learn_task, write_model
+from lfd_executive.stage_clients import GraphStages
 
 
 class LearningNode(Node):
@@ -33,14 +47,19 @@ class LearningNode(Node):
         self.declare_parameter("chains", 10)
         self.declare_parameter("iterations", 1000)
         self.declare_parameter("seed", 0)
-        self.declare_parameter("jobs", 0)
-        self.declare_parameter("frame_threshold", 0.0)
+        self.declare_parameter("frame_threshold", 0.0)     # m; <= 0: frame_detection_node's distance_threshold
         self.declare_parameter("dmp_basis", "fourier")
+        self.declare_parameter("stage_wait_timeout", 10.0)  # s to find every stage node before a job
+        self.declare_parameter("stage_timeout", 600.0)      # s for a stage service to answer (the segment goal: no limit)
         # the BP-AR-HMM's model settings (lfd_segmentation.config.MODEL_PARAMETERS, e.g. the MNIW
         # prior that the thesis adjusted for simulated data), the same as segmentation_node's
         for name, value in parameter_defaults().items():
             self.declare_parameter(name, value)
         self._job = ExclusiveJob()
+        self._stop = threading.Event()
+        self._stages = GraphStages(self, callback_group=ReentrantCallbackGroup(), stop=self._stop,
+                                   wait_timeout=float(self.get_parameter("stage_wait_timeout").value),
+                                   call_timeout=float(self.get_parameter("stage_timeout").value))
         self._progress_pub = self.create_publisher(Progress, "/lfd/learning/progress", 10)
         work = ReentrantCallbackGroup()
         self.create_service(LearnTask, "/lfd/learn_task", self._on_service, callback_group=work)
@@ -54,19 +73,25 @@ class LearningNode(Node):
         p = lambda name: self.get_parameter(name).value  # noqa: E731
         model = config_from_parameters({n: p(n) for n in MODEL_PARAMETERS})       # checked: a clear error if bad
         return LearningConfig(chains=int(request.chains or p("chains")), iterations=int(request.iterations or p("iterations")),
-                              seed=int(request.seed if request.seed >= 0 else p("seed")), jobs=int(p("jobs")),
+                              seed=int(request.seed if request.seed >= 0 else p("seed")),
                               frame_threshold=float(p("frame_threshold")), dmp_basis=str(p("dmp_basis")),
                               segmentation={n: getattr(model, n) for n in MODEL_PARAMETERS})
 
     def _learn(self, request, response, feedback=None, cancel: threading.Event | None = None):
+        started = {"load": time.monotonic()}     # stage -> when it started (the log says how long each took)
+
         def progress(p: LearningProgress) -> None:
+            started.setdefault(p.stage, time.monotonic())
             msg = Progress(task="learn", stage=p.stage, chain=p.chain, iteration=p.iteration, total_iterations=p.total_iterations,
                            log_likelihood=float(p.log_likelihood), num_motion_categories=p.num_modes, fraction=float(p.fraction),
                            message=p.message)
-            msg.header.stamp = self.get_clock().now().to_msg()
-            self._progress_pub.publish(msg)
-            if feedback is not None:
-                feedback(msg)
+            try:
+                msg.header.stamp = self.get_clock().now().to_msg()
+                self._progress_pub.publish(msg)
+                if feedback is not None:
+                    feedback(msg)
+            except Exception:       # the context went away (shutting down): the job stops
+                self._stop.set()
 
         with answer_errors(response, self.get_logger(), failed="learning failed: ", expected=(LearningCancelled,)):
             if not request.model_dir:
@@ -84,9 +109,14 @@ class LearningNode(Node):
             config = self._config(request)
             self.get_logger().info(f"learning from {len(demos)} demonstrations, {config.chains} chains x "
                                    f"{config.iterations} iterations, seed {config.seed}")
-            model = learn_task(demos, config, progress=progress, cancel=cancel)
+            model = learn_task(demos, config, progress=progress, cancel=cancel, stages=self._stages)
+            if self._stop.is_set():
+                raise LearningCancelled("shutting down")
             root = write_model(model, request.model_dir, overwrite=request.overwrite, progress=progress)
             response.success, response.message, response.model_dir = True, f"model written to {root}", str(root)
+            times = sorted(started.items(), key=lambda kv: kv[1])
+            self.get_logger().info(f"model written to {root} in {time.monotonic() - times[0][1]:.1f} s: " + ", ".join(
+                f"{stage} {t1 - t0:.2f} s" for (stage, t0), (_, t1) in zip(times, times[1:])))
             response.segmentation = segmentation_to_msg(model.segmentation)
             from lfd_fsa.conversions import fsa_to_msg
 
@@ -117,9 +147,17 @@ class LearningNode(Node):
         finish_goal(goal_handle, canceled=cancel.is_set(), succeeded=result.success, logger=self.get_logger())
         return result
 
+    def stop(self) -> None:
+        """On shutdown: end a running job (its segment goal is cancelled) before the node goes away."""
+        self._stop.set()
+        self._job.wait_idle(timeout=4.0)
+
 
 def main(args=None) -> int:
-    return spin_node(LearningNode, args, executor="multi", num_threads=4)
+    # Ctrl-C arrives as KeyboardInterrupt while the context is still valid (no rclpy signal
+    # handler), so a running job can still cancel its segment goal on segmentation_node.
+    return spin_node(LearningNode, args, executor="multi", num_threads=4, handle_signals=False, poll=0.2,
+                     before_destroy=LearningNode.stop)
 
 
 if __name__ == "__main__":

@@ -19,8 +19,8 @@ def test_message_round_trips():
     t, poses, grip = exemplar(20)
     dmp = CartesianDmp.fit(t, poses, grip, basis="rbf", num_bases=9)
     back = dmp_from_msg(dmp_to_msg(dmp))
-    expected = {**dmp.to_dict(), "demo_start_velocity": [0.0] * 6}  # not a DmpParameters field
-    assert back.to_dict() == expected
+    assert back.to_dict() == dmp.to_dict()    # exact, demo_start_velocity included (a DmpParameters field)
+    assert np.any(dmp.demo_start_velocity != 0)
     plan = dmp.plan(poses[0], grip[0], poses[-1], grip[-1])
     msg = plan_to_msg(plan, arm=1)
     assert msg.header.frame_id == "torso" and msg.arm == 1 and msg.at_goal == plan.at_goal

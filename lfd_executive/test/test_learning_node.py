@@ -1,80 +1,313 @@
-"""learning_node as a separate process over DDS: bad requests answered without the node dying,
-the action's feedback and progress topic, busy rejection of service and action while a job runs,
-cancel within about a second, and a clean SIGINT."""
+"""learning_node as a separate process over DDS, composing the stage nodes (segmentation_node,
+frame_detection_node, dmp_planner_node, fsa_node), each its own process:
+
+- the graph path gives the same model files as ``learn_task`` in one process, same seed;
+- bad requests answered without the node dying; the action's feedback (relayed from the segment
+  goal) and progress topic; busy rejection while a job runs; cancel passed on to segmentation_node;
+- 50 demonstrations inline: no message-size or timeout limit hit;
+- a stage node busy (refusing), dying during its work, or missing: a learning error naming the
+  stage, no model folder left behind;
+- a clean SIGINT while learning.
+
+One graph of node processes serves the whole module (tests run in file order; the last stops it).
+"""
 from __future__ import annotations
 
+import json
 import pathlib
 import time
 
 import pytest
 
-from harness import cancel_and_wait, send_goal, spin_until
+from harness import NodeProcess, call_service, cancel_and_wait, send_goal, spin_until
 
 pytestmark = pytest.mark.integration
 BAGS = pathlib.Path(__file__).resolve().parents[2] / "bags" / "pick_and_place"
+BAG_PATHS = sorted(str(p) for p in BAGS.iterdir() if p.is_dir())
+STAGE_NODES = {   # executable -> (package, what to wait for)
+    "segmentation_node": ("lfd_segmentation", dict(actions=["/lfd/segment"])),
+    "frame_detection_node": ("lfd_frames", dict(services=["/lfd/detect_frames"])),
+    "dmp_planner_node": ("lfd_executive", dict(services=["/lfd/learn_dmp"])),
+    "fsa_node": ("lfd_fsa", dict(services=["/lfd/build_fsa"])),
+}
+MODEL_FILES = ("segmentation.json", "frames.json", "dmps.json", "fsa_basic.json", "fsa.json")
 
 
-def test_learning_node_refusals_feedback_busy_and_cancel(ros_node, start_node, tmp_path):
+class Graph:
+    def __init__(self, node) -> None:
+        self.node = node
+        self.procs: dict[str, NodeProcess] = {}
+        for exe, (pkg, _) in STAGE_NODES.items():   # segmentation: chains in the node's process (no worker start-up)
+            self.start(exe, pkg, wait=False, parameters={"jobs": 1} if exe == "segmentation_node" else None)
+        self.start("learning_node", "lfd_executive", wait=False, parameters={"stage_wait_timeout": 3.0})
+        for exe, (_, waits) in STAGE_NODES.items():
+            self.procs[exe].wait_for(node, timeout=60, **waits)
+        self.procs["learning_node"].wait_for(node, services=["/lfd/learn_task"], actions=["/lfd/learn_task"], timeout=60)
+        from lfd_msgs.srv import LearnTask
+
+        self.learn = node.create_client(LearnTask, "/lfd/learn_task")
+
+    def start(self, exe: str, pkg: str = "", wait: bool = True, **kwargs) -> NodeProcess:
+        pkg = pkg or STAGE_NODES[exe][0]
+        if exe == "segmentation_node":
+            kwargs.setdefault("parameters", {"jobs": 1})
+        self.procs[exe] = NodeProcess(pkg, exe, **kwargs)
+        if wait:
+            self.procs[exe].wait_for(self.node, timeout=60, **STAGE_NODES[exe][1])
+        return self.procs[exe]
+
+    def stop(self, exe: str) -> int:
+        return self.procs[exe].stop()
+
+
+@pytest.fixture(scope="module")
+def graph(ros_context):
+    import rclpy
+
+    node = rclpy.create_node("lfd_test_learning_graph")
+    g = None
+    try:
+        g = Graph(node)
+        yield g
+    finally:
+        for p in (g.procs.values() if g else []):
+            code = p.stop()
+            if code not in (0, -2, 130, None):
+                print(f"\n----- log of {p.executable} (exit {code}) -----\n{p.output()[-6000:]}")
+        node.destroy_node()
+
+
+def _model_files(root: pathlib.Path) -> dict:
+    files = {name: json.loads((root / name).read_text()) for name in MODEL_FILES}
+    files["config"] = json.loads((root / "model.json").read_text())["config"]
+    # how many processes ran the chains is no part of the result
+    del files["config"]["jobs"], files["segmentation.json"]["model"]["config"]["jobs"]
+    del files["segmentation.json"]["model"]["wall_time_s"]
+    return files
+
+
+def _differences(a, b, where: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [d for k in sorted(set(a) | set(b), key=str) for d in _differences(a.get(k), b.get(k), f"{where}.{k}")]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _differences(x, y, f"{where}[{i}]")]
+    return [] if a == b else [f"{where}: {a!r} != {b!r}"[:300]]
+
+
+def test_graph_path_gives_the_in_process_model(graph, tmp_path):
+    """Same bags, settings and seed: the model the stage nodes build over DDS is, file by file,
+    the one ``learn_task`` builds in one process (``lfd learn``)."""
+    from lfd_msgs.srv import LearnTask
+
+    from lfd_data.bags import load_demonstrations
+    from lfd_segmentation.config import parameter_defaults
+
+    from lfd_executive.learning import LearningConfig, learn_task
+
+    t0 = time.monotonic()
+    res = call_service(graph.node, graph.learn, LearnTask.Request(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "graph"),
+                                                                  chains=2, iterations=5, seed=5), 240)
+    t_graph = time.monotonic() - t0
+    assert res.success, res.message
+    t0 = time.monotonic()
+    # jobs=1: both chains in this process (segmentation_node runs them in 2 worker processes)
+    config = LearningConfig(chains=2, iterations=5, seed=5, jobs=1, segmentation=parameter_defaults())
+    learn_task(load_demonstrations(BAG_PATHS), config).save(tmp_path / "local")     # (no pictures)
+    t_local = time.monotonic() - t0
+    print(f"2 chains x 5 sweeps, 5 bags: graph (with pictures) {t_graph:.1f} s, in-process {t_local:.1f} s")
+    graph_files, local_files = _model_files(tmp_path / "graph"), _model_files(tmp_path / "local")
+    for name in (*MODEL_FILES, "config"):
+        assert graph_files[name] == local_files[name], (f"{name} differs between the graph and the in-process path: "
+                                                        f"{_differences(graph_files[name], local_files[name])[:5]}")
+    assert len(graph_files["dmps.json"]["dmps"]) > 10
+
+
+def test_refusals_feedback_busy_and_cancel(graph, tmp_path):
     import rclpy
     from action_msgs.msg import GoalStatus
     from rclpy.action import ActionClient
 
-    from harness import call_service
     from lfd_msgs.action import LearnTask as LearnTaskAction
     from lfd_msgs.msg import Progress
-    from lfd_msgs.srv import LearnTask
+    from lfd_msgs.srv import LearnTask, SegmentDemonstrations
 
-    node = start_node("lfd_executive", "learning_node", parameters={"jobs": 1})
-    node.wait_for(ros_node, services=["/lfd/learn_task"], actions=["/lfd/learn_task"])
-    client = ros_node.create_client(LearnTask, "/lfd/learn_task")
+    node, client = graph.node, graph.learn
     progress = []
-    ros_node.create_subscription(Progress, "/lfd/learning/progress", progress.append, 100)
-    bags = sorted(str(p) for p in BAGS.iterdir() if p.is_dir())
+    sub = node.create_subscription(Progress, "/lfd/learning/progress", progress.append, 100)
 
     # 1. bad requests: clear refusals naming the problem, the node lives on
-    res = call_service(ros_node, client, LearnTask.Request(bag_paths=bags, seed=-1), 30)
+    res = call_service(node, client, LearnTask.Request(bag_paths=BAG_PATHS, seed=-1), 30)
     assert not res.success and "model_dir is empty" in res.message
-    res = call_service(ros_node, client, LearnTask.Request(bag_paths=[str(tmp_path / "no_such_bag")],
-                                                           model_dir=str(tmp_path / "m"), seed=-1), 30)
+    res = call_service(node, client, LearnTask.Request(bag_paths=[str(tmp_path / "no_such_bag")],
+                                                       model_dir=str(tmp_path / "m"), seed=-1), 30)
     assert not res.success and "no_such_bag" in res.message
-    assert node.alive()
+    assert graph.procs["learning_node"].alive()
 
-    # 2. action: feedback and progress while it runs; service and a second goal refused as busy
-    ac = ActionClient(ros_node, LearnTaskAction, "/lfd/learn_task")
+    # 2. action: feedback (relayed from segmentation_node's goal) and progress while it runs;
+    #    service and a second goal refused as busy
+    ac = ActionClient(node, LearnTaskAction, "/lfd/learn_task")
     assert ac.wait_for_server(timeout_sec=10)
     feedback = []
-    goal = LearnTaskAction.Goal(bag_paths=bags, model_dir=str(tmp_path / "model"), chains=1, iterations=100000, seed=0)
-    fut = ac.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback.progress))
-    rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
-    handle = fut.result()
-    assert handle.accepted
-    assert spin_until(ros_node, lambda: any(f.iteration > 0 for f in feedback), 60), [f.message for f in feedback]
-    assert spin_until(ros_node, lambda: any(p.task == "learn" and p.iteration > 0 for p in progress), 10)
-    busy = call_service(ros_node, client, LearnTask.Request(bag_paths=bags, model_dir=str(tmp_path / "other"), seed=-1), 10)
+    goal = LearnTaskAction.Goal(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "model"), chains=1, iterations=100000, seed=0)
+    handle = send_goal(node, ac, goal, feedback_callback=lambda f: feedback.append(f.feedback.progress))
+    assert handle is not None and handle.accepted
+    assert spin_until(node, lambda: any(f.iteration > 0 for f in feedback), 60), [f.message for f in feedback]
+    assert all(f.stage == "segment" and 0.0 <= f.fraction <= 0.8 for f in feedback if f.iteration > 0)
+    assert spin_until(node, lambda: any(p.task == "learn" and p.iteration > 0 for p in progress), 10)
+    busy = call_service(node, client, LearnTask.Request(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "other"), seed=-1), 10)
     assert not busy.success and busy.message == "busy: a learning job is running; try again when it is done"
-    assert not send_goal(ros_node, ac, goal).accepted
+    assert not send_goal(node, ac, goal).accepted
 
-    # 3. cancel: the goal ends canceled within about a second, no model written
-    result, seconds = cancel_and_wait(ros_node, handle, 15)
+    # 3. cancel: the goal ends canceled within about a second, no model written, and the cancel
+    #    reached segmentation_node (free again: a direct request there is not refused as busy)
+    result, seconds = cancel_and_wait(node, handle, 15)
     assert result is not None, "no result after the cancel"
     assert seconds < 3.0
     assert result.status == GoalStatus.STATUS_CANCELED
     assert not result.result.success and "cancel" in result.result.message
-    assert not (tmp_path / "model" / "model.json").exists()
+    assert not (tmp_path / "model").exists()
+    seg = call_service(node, node.create_client(SegmentDemonstrations, "/lfd/segment"),
+                       SegmentDemonstrations.Request(bag_paths=BAG_PATHS[:1], chains=1, iterations=2, seed=0), 60)
+    assert seg.success, seg.message
 
     # 4. free again after the cancel: the next request is not refused as busy
-    res = call_service(ros_node, client, LearnTask.Request(bag_paths=bags, seed=-1), 30)
+    res = call_service(node, client, LearnTask.Request(bag_paths=BAG_PATHS, seed=-1), 30)
     assert not res.success and "model_dir is empty" in res.message
+    node.destroy_subscription(sub)
 
-    # 5. SIGINT while learning: exit within a few seconds, no traceback
-    feedback.clear()
-    fut = ac.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback.progress))
-    rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
-    assert fut.result().accepted
-    assert spin_until(ros_node, lambda: any(f.iteration > 0 for f in feedback), 60)
+
+def test_fifty_demonstrations_through_every_stage(graph, tmp_path):
+    """50 demonstrations of the shipped bags' length (synthetic, 160 steps, with their known
+    segmentation; about 7.5 MB as messages): every stage node takes them in one request (the
+    segment goal, frame detection, the FSA; a DMP request per segment, 200, pipelined) without a
+    message-size or time limit, and learning_node takes them inline in one LearnTask request."""
+    import threading
+
+    import rclpy
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.executors import MultiThreadedExecutor
+
+    from lfd_data.conversions import demonstration_to_msg
+    from lfd_fsa.synthetic import synthetic_task
+    from lfd_msgs.srv import LearnTask
+    from lfd_segmentation.config import SegmentationConfig
+
+    from lfd_executive.stage_clients import GraphStages
+
+    demos, known = synthetic_task([["L0/leg/40", "L1/leg/40", "L2/torso/40", "L3/table/40"]] * 50, noise=0.002, seed=0)
+    node = rclpy.create_node("lfd_test_fifty")
+    runner = MultiThreadedExecutor(num_threads=2)
+    runner.add_node(node)
+    spin = threading.Thread(target=runner.spin, daemon=True)
+    spin.start()
+    try:
+        stages = GraphStages(node, callback_group=ReentrantCallbackGroup(), wait_timeout=10.0, call_timeout=120.0)
+        stages.check()
+        t0 = time.monotonic()
+        seg = stages.segment(demos, SegmentationConfig(chains=1, iterations=1, seed=0))
+        t1 = time.monotonic()
+        assert len(seg.demos) == 50
+        framed, decisions = stages.detect_frames(demos, known)
+        assert len(decisions) == 200 and {d["coordinate_frame"] for d in decisions} >= {"leg", "table"}
+        t2 = time.monotonic()
+        by_id = {d.demo_id: d for d in demos}
+        trajectories = [(by_id[s.demo_id].times[s.start:s.end + 1] - by_id[s.demo_id].times[s.start],
+                         by_id[s.demo_id].ee_pose(s.arm)[s.start:s.end + 1], by_id[s.demo_id].gripper(s.arm)[s.start:s.end + 1])
+                        for s in framed.segments()]
+        dmps = stages.learn_dmps(trajectories)
+        assert len(dmps) == 200
+        t3 = time.monotonic()
+        basic, split = stages.build_fsa(demos, framed)
+        assert sum(len(basic.exemplars_of(n)) for n in basic.nodes) == 200
+        t4 = time.monotonic()
+        print(f"50 demonstrations: segment goal (1 sweep) {t1 - t0:.1f} s, frames {t2 - t1:.1f} s, "
+              f"200 DMPs {t3 - t2:.1f} s, FSA {t4 - t3:.1f} s")
+    finally:
+        runner.shutdown(timeout_sec=2)
+        node.destroy_node()
+
+    # learning_node: the 50 inline (the last with other objects: refused, naming it, after all arrived)
+    odd, _ = synthetic_task([["L0/leg/40", "L3/box/40"]], objects=("leg", "box"), seed=1)
+    odd[0].demo_id = "demo_odd"
+    msgs = [demonstration_to_msg(d) for d in demos[:49] + odd]
+    res = call_service(graph.node, graph.learn, LearnTask.Request(demonstrations=msgs, model_dir=str(tmp_path / "m"),
+                                                                  chains=1, iterations=1, seed=0), 120)
+    assert not res.success and "demo_odd" in res.message and "objects" in res.message, res.message
+
+
+def test_stage_node_busy_dying_or_missing_is_a_learning_error(graph, tmp_path):
+    import rclpy
+    from rclpy.action import ActionClient
+
+    from lfd_msgs.action import LearnTask as LearnTaskAction
+    from lfd_msgs.action import Segment
+    from lfd_msgs.srv import LearnTask
+
+    node, client = graph.node, graph.learn
+
+    # 1. segmentation_node refuses (busy with a goal of its own): the error names the stage
+    seg = ActionClient(node, Segment, "/lfd/segment")
+    other = send_goal(node, seg, Segment.Goal(bag_paths=BAG_PATHS[:1], chains=1, iterations=100000, seed=0))
+    assert other is not None and other.accepted
+    res = call_service(node, client, LearnTask.Request(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "busy"), seed=0,
+                                                       chains=1, iterations=5), 60)
+    assert not res.success
+    assert res.message.startswith("segmentation stage (segmentation_node, action /lfd/segment): ") and "rejected" in res.message
+    assert not (tmp_path / "busy").exists()
+    cancel_and_wait(node, other, 10)
+
+    # 2. segmentation_node dies while it works: the job ends with an error naming the stage
+    ac = ActionClient(node, LearnTaskAction, "/lfd/learn_task")
+    feedback = []
+    handle = send_goal(node, ac, LearnTaskAction.Goal(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "died"), chains=1,
+                                                      iterations=100000, seed=0),
+                       feedback_callback=lambda f: feedback.append(f.feedback.progress))
+    assert handle is not None and handle.accepted
+    assert spin_until(node, lambda: any(f.iteration > 0 for f in feedback), 60)
+    graph.stop("segmentation_node")
+    result = handle.get_result_async()
+    rclpy.spin_until_future_complete(node, result, timeout_sec=20)
+    assert result.done()
+    assert not result.result().result.success
+    assert result.result().result.message.startswith("segmentation stage (segmentation_node, action /lfd/segment): ")
+    assert not (tmp_path / "died").exists()
+
+    # 3. stage nodes missing (segmentation_node is gone, fsa_node too): refused before any work,
+    #    naming both (stage_wait_timeout 3 s)
+    graph.stop("fsa_node")
     t0 = time.monotonic()
-    code = node.stop()
-    assert time.monotonic() - t0 < 5.0
+    res = call_service(node, client, LearnTask.Request(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "missing"), seed=0), 30)
+    assert not res.success and time.monotonic() - t0 < 10
+    assert res.message.startswith("segmentation stage (segmentation_node, action /lfd/segment): not reachable within 3 s "
+                                  "(nor the FSA construction stage (fsa_node, service /lfd/build_fsa))"), res.message
+    assert not (tmp_path / "missing").exists()
+    graph.start("segmentation_node")
+    graph.start("fsa_node")
+
+
+def test_sigint_while_learning(graph, tmp_path):
+    """Ctrl-C while learning: the node ends within a few seconds, no traceback (last: it stops the node)."""
+    from rclpy.action import ActionClient
+
+    from lfd_msgs.action import LearnTask as LearnTaskAction
+
+    node = graph.node
+    ac = ActionClient(node, LearnTaskAction, "/lfd/learn_task")
+    feedback = []
+    goal = LearnTaskAction.Goal(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "model"), chains=1, iterations=100000, seed=0)
+    for _ in range(5):   # learning_node may need a moment to see the stage nodes restarted by the test before
+        handle = send_goal(node, ac, goal, feedback_callback=lambda f: feedback.append(f.feedback.progress))
+        assert handle is not None and handle.accepted
+        result = handle.get_result_async()
+        if spin_until(node, lambda: result.done() or any(f.iteration > 0 for f in feedback), 60) and not result.done():
+            break
+        assert "not reachable" in result.result().result.message, result.result().result.message
+    assert any(f.iteration > 0 for f in feedback)
+    proc = graph.procs["learning_node"]
+    t0 = time.monotonic()
+    code = proc.stop()
+    assert time.monotonic() - t0 < 6.0
     assert code in (0, -2, 130), code
-    log = node.output()
+    log = proc.output()
     assert "Traceback" not in log and "[ERROR]" not in log, log
+    assert not (tmp_path / "model").exists()

@@ -13,3 +13,4 @@ geometry_msgs/Pose goal_pose     # g of the demonstration (its final pose)
 float64 start_gripper            # gripper opening at the start (m)
 float64 goal_gripper             # gripper opening at the end (m)
 float64 demo_duration            # duration T of the demonstration (s)
+geometry_msgs/Twist demo_start_velocity  # start velocity of the demonstration as learned (linear m/s, angular rad/s): with it a plan reproduces the exemplar

@@ -8,7 +8,9 @@
 
 One segmentation at a time: a second request while busy is rejected (service: ``success=False``
 with the reason; action: the goal is rejected and the reason logged). Request fields equal to 0
-(chains, iterations) or -1 (seed) take the node's parameters.
+(chains, iterations) or -1 (seed) take the node's parameters; ``settings`` (NAME=VALUE, names of
+lfd_segmentation.config.MODEL_PARAMETERS) override the node's model parameters for that request
+(learning_node sends its own this way, so a learned model does not depend on this node's).
 """
 from __future__ import annotations
 
@@ -26,7 +28,8 @@ from lfd_msgs.srv import SegmentDemonstrations
 
 from lfd_data import DataError
 from lfd_data.node_runner import ExclusiveJob, finish_goal, spin_node
-from lfd_segmentation.config import MODEL_PARAMETERS, SegmentationConfig, config_from_parameters, parameter_defaults
+from lfd_segmentation.config import (MODEL_PARAMETERS, SegmentationConfig, config_from_parameters, parameter_defaults,
+                                     parse_settings)
 from lfd_segmentation.core import SegmentationProgress, segment_demonstrations
 from lfd_segmentation.sampler import SegmentationCancelled
 
@@ -65,8 +68,9 @@ class SegmentationNode(Node):
 
             check_output_file(request.save_library_path, overwrite=True, what="skill library")
         p = {n: self.get_parameter(n).value for n in _PARAMS}
+        # the request's own model settings (NAME=VALUE, e.g. learning_node's) override the parameters
         return config_from_parameters(
-            {n: p[n] for n in MODEL_PARAMETERS},
+            {**{n: p[n] for n in MODEL_PARAMETERS}, **parse_settings(getattr(request, "settings", []))},
             chains=int(request.chains or p["chains"]), iterations=int(request.iterations or p["iterations"]),
             seed=int(p["seed"] if request.seed == -1 else request.seed), jobs=int(p["jobs"]),
             progress_every=max(1, int(p["progress_every"])))
