@@ -61,8 +61,28 @@ def overlay_environment(root: str | os.PathLike, base: dict | None = None) -> di
     return env
 
 
+def shell_exports(root: str | os.PathLike, base: dict | None = None) -> str:
+    """``export NAME=value`` lines (POSIX shell) for every variable the overlay sets or changes.
+
+    What ``source tools/env.bash`` evaluates, so that a shell gets the environment of
+    ``.venv/bin/lfd`` and the tests: the venv first on PATH and in AMENT_PREFIX_PATH (where the
+    ROS packages of the wheels, geometry_msgs and the rest, are found by the ament index), the
+    install space for lfd's own packages. Run it with ``python -S`` (no site hooks: the ROS
+    wheels' bootstrapper would re-execute it with its own LD_LIBRARY_PATH).
+    """
+    import shlex
+
+    base = dict(os.environ if base is None else base)
+    env = overlay_environment(root, base)
+    return "".join(f"export {k}={shlex.quote(v)}\n" for k, v in sorted(env.items()) if base.get(k) != v)
+
+
 def exec_lfd(root: str, argv: list[str]) -> None:
     """Replace this process by ``python -m lfd_executive.cli argv...`` inside the overlay."""
     env = overlay_environment(root)
     python = str(pathlib.Path(root) / ".venv" / "bin" / "python")
     os.execve(python, [python, "-m", "lfd_executive.cli", *argv], env)
+
+
+if __name__ == "__main__":   # python -S tools/overlay.py [ROOT]: the export lines of shell_exports
+    sys.stdout.write(shell_exports(sys.argv[1] if len(sys.argv) > 1 else pathlib.Path(__file__).resolve().parent.parent))

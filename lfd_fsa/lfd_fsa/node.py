@@ -39,6 +39,11 @@ from lfd_fsa.sequencing import METHODS, make_sequencer
 from lfd_fsa.splitting import semantic_split
 
 
+def _count(fsa: Fsa) -> str:
+    """Its node count as the executive, ``lfd learn`` and the Fsa message give it: START and END included."""
+    return f"{len(fsa.nodes)} nodes ({len(fsa.nodes) - 2} skills, START, END)"
+
+
 def basic_path(output_path: str) -> pathlib.Path:
     p = pathlib.Path(output_path)
     return p.with_name(f"{p.stem}_basic{p.suffix or '.json'}")
@@ -72,7 +77,7 @@ class FsaServer(Node):
                 with self._state:
                     self._current, self._generation = pair, self._generation + 1
                 self._publish(pair[1])
-                self.get_logger().info(f"loaded {path}: {len(pair[1].nodes) - 2} nodes, {len(pair[1].splits)} splits")
+                self.get_logger().info(f"loaded {path}: {_count(pair[1])}, {len(pair[1].splits)} splits")
             except DataError as exc:
                 self.get_logger().error(f"cannot load fsa_path: {exc}")
         self.get_logger().info("ready: /lfd/build_fsa, /lfd/classify_next_node")
@@ -139,8 +144,8 @@ class FsaServer(Node):
         self._fsa_pub.publish(response.fsa)
         crit = ", ".join(f"{s.node}->{s.node_a}/{s.node_b} by {s.criterion}" for s in split.splits) or "none"
         response.success = True
-        response.message = (f"FSA of {len(demos)} demonstrations: {len(basic.nodes) - 2} nodes before splitting, "
-                            f"{len(split.nodes) - 2} after; splits: {crit}{saved}")
+        response.message = (f"FSA of {len(demos)} demonstrations: {_count(basic)} before splitting, "
+                            f"{_count(split)} after; splits: {crit}{saved}")
         self.get_logger().info(response.message)
 
     def _on_classify(self, request, response):

@@ -69,6 +69,9 @@ def test_fsa_node_builds_and_classifies(ros_node, start_node, tmp_path):
     assert not res.fsa_basic.split and res.fsa.split
     assert [s.node for s in res.fsa.splits] == ["L2", "L3"]
     assert out.is_file() and (tmp_path / "fsa_basic.json").is_file()
+    # the node count of its message is the one of the Fsa message (START and END included), as everywhere
+    assert f"{len(res.fsa_basic.nodes)} nodes ({len(res.fsa_basic.nodes) - 2} skills, START, END) before" in res.message
+    assert f"{len(res.fsa.nodes)} nodes ({len(res.fsa.nodes) - 2} skills, START, END) after" in res.message
 
     # START: the leg on the right -> L6, with the nearest exemplar
     obs = demos[2].observation(0)
