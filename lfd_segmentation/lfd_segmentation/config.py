@@ -9,12 +9,25 @@ Symbols. We use the thesis' / Fox et al. (AOAS 2014) symbols:
 - ``sticky_kappa`` is the self-transition bias **kappa** (hyperprior ``a_kappa = 100, b_kappa = 1``).
 
 Gamma hyperpriors are shape/rate. Defaults follow the settings Niekum used with the toolbox
-(github:HongminWu/BP-AR-HMM ``utilities/test_Scott_Niekum.m``): VAR(1), MNIW prior with M = 0,
-K = I, nu = d + 2, S0 = (nu - d - 1) * meanSigma with meanSigma = 2.0 * diag(cov(first differences)) of the
-preprocessed data (``getModel.m``: ``nu_delta = (nu - d - 1) * meanSigma``; the
-comments there suggest a scale between 0.75 and 5.0 when the segmentation is poor, nu = d + 6
-when it over-segments), two initial blocks per sequence, 10 chains; the kept chain is the one
-with the largest marginal log likelihood at its last sweep.
+(github:HongminWu/BP-AR-HMM ``utilities/test_Scott_Niekum.m``): VAR(1), the hyperpriors above, S0 =
+(nu - d - 1) * meanSigma with meanSigma = 2.0 * diag(cov(first differences)) of the preprocessed data
+(``getModel.m``: ``nu_delta = (nu - d - 1) * meanSigma``), two initial blocks per sequence, 10 chains
+x 1000 sweeps (thesis Ch. 4.5); the kept chain is the one with the largest marginal log likelihood at
+its last sweep. Three departures, one setting for every task (issue 11, measured on the robot's
+pick-and-place and whiteboard bags, see benchmarks/eval_robot_segmentation.py):
+
+- ``prior_mean = "identity"``: the dynamics matrix is centred on a random walk (M = I) instead of
+  M = 0 (a linear attractor to the data mean, which lumps different goals together);
+- ``resample_k_precision``: its column precision K = c I is not hand set (the toolbox's K = I, the
+  whiteboard's former task setting K = 100 I) but resampled from the modes under a Gamma(1, 1)
+  hyperprior, the shared-precision case of the ARD prior on VAR dynamics of Fox, Sudderth, Jordan &
+  Willsky (IEEE Trans. Signal Process. 59(4), 2011); on the bags it settles at c ~ 30-70;
+- ``nu_offset = 6`` (nu = d + 6, the toolbox's own advice "if oversegmenting, try d+6"), with the
+  prior mean of Sigma kept at meanSigma by the (nu - d - 1) factor.
+
+The S0 scale can be resampled the same way (``resample_sigma_scale``, Rasmussen 2000's hierarchical
+Wishart scale), but on the nearly deterministic robot data it runs away to its lower bound and every
+demonstration gets its own categories (measured), so it is off.
 """
 from __future__ import annotations
 
@@ -32,11 +45,13 @@ class SegmentationConfig:
     # -- model --------------------------------------------------------------------------------
     ar_order: int = 1                # r of the VAR(r) emissions (thesis: 1)
     affine: bool = False             # add a constant term to each VAR mode (not in the thesis' setting)
-    nu_offset: float = 2.0           # nu = d + nu_offset (toolbox: 2; 6 when over-segmenting)
+    nu_offset: float = 6.0           # nu = d + nu_offset (toolbox: 2, and "if oversegmenting, try d+6": issue 11's
+                                     # measurements on the robot's bags chose 6, with S0 = (nu - d - 1) meanSigma)
     sigma_scale: float = 2.0         # prior mean of Sigma_k = sigma_scale * diag(cov(diff)) (toolbox: 2.0; try 0.75-5.0);
                                      # the IW scale is S0 = (nu - d - 1) times that (toolbox getModel.m)
     k_precision: float = 1.0         # K = k_precision * I, the column precision of the matrix-normal prior on A
-    prior_mean: str = "zero"         # M: "zero" (toolbox) or "identity" (A centred on a random walk y_t = y_{t-1})
+                                     # (its starting value: resampled from the data, resample_k_precision below)
+    prior_mean: str = "identity"     # M: "identity" (A centred on a random walk y_t = y_{t-1}; default) or "zero" (toolbox)
     # hyperparameter initial values (prior means) and Gamma(shape, rate) hyperpriors
     ibp_mass: float = 0.1            # alpha (IBP mass)
     ibp_mass_prior: tuple = (0.1, 1.0)
@@ -50,7 +65,7 @@ class SegmentationConfig:
     # the values above and are resampled under these Gamma(shape, rate) hyperpriors
     resample_sigma_scale: bool = False
     sigma_scale_prior: tuple = (1.0, 0.5)
-    resample_k_precision: bool = False
+    resample_k_precision: bool = True
     k_precision_prior: tuple = (1.0, 1.0)
     # -- moves --------------------------------------------------------------------------------
     initial_blocks: int = 2          # initial mode sequence: this many blocks per sequence, unique labels

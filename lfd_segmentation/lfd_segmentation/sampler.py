@@ -568,6 +568,20 @@ class Chain:
                 g, k, lp = g2, k2, lp2
         self.gamma, self.kappa = g, k
 
+    PRIOR_SCALE_MIN = 1e-2
+
+    def _truncated_gamma(self, shape: float, rate: float) -> float:
+        """A Gamma(shape, rate) draw conditioned on >= PRIOR_SCALE_MIN."""
+        from scipy.stats import gamma as gamma_dist
+        lo = self.PRIOR_SCALE_MIN
+        x = float(self.rng.gamma(shape, 1.0 / rate))
+        if x >= lo:
+            return x
+        sf = float(gamma_dist.sf(lo, shape, scale=1.0 / rate))
+        if not sf > 0.0:
+            return lo
+        return max(lo, float(gamma_dist.isf(self.rng.random() * sf, shape, scale=1.0 / rate)))
+
     def _sample_prior_scales(self) -> None:
         """Gibbs updates of the MNIW prior's two scales from the current modes (the data choose them).
 
@@ -581,7 +595,10 @@ class Chain:
         Goerur & Rasmussen, J. Comput. Sci. Technol. 25, 2010, compare it with fixed base measures);
         the second is the shared-precision case of the ARD prior on the VAR dynamics of Fox, Sudderth,
         Jordan & Willsky (IEEE Trans. Signal Process. 59, 2011, Sec. IV; the toolbox's 'ARD' prior type).
-        Library (frozen) modes come from another fit and are left out."""
+        Library (frozen) modes come from another fit and are left out. Both hyperpriors are truncated
+        below at ``PRIOR_SCALE_MIN`` (drawn exactly, by the inverse survival function): on nearly
+        deterministic robot data the S0 scale can otherwise run away to zero (measured), where the
+        MNIW updates break down numerically."""
         cfg = self.cfg
         rows = np.flatnonzero(self.alive & ~self.frozen)
         if len(rows) == 0:
@@ -591,13 +608,13 @@ class Chain:
         if cfg.resample_sigma_scale:
             a, b = cfg.sigma_scale_prior
             tr = float(np.einsum("ij,kji->", self.S0_unit, Si))
-            self.s_scale = float(self.rng.gamma(a + 0.5 * len(rows) * nu * d, 1.0 / (b + 0.5 * tr)))
+            self.s_scale = self._truncated_gamma(a + 0.5 * len(rows) * nu * d, b + 0.5 * tr)
             self.prior.S0 = self.s_scale * self.S0_unit
         if cfg.resample_k_precision:
             a, b = cfg.k_precision_prior
             D = self.A[rows] - self.prior.M
             tr = float(np.einsum("kij,kil,kjl->", Si, D, D))
-            self.c_prec = float(self.rng.gamma(a + 0.5 * len(rows) * d * m, 1.0 / (b + 0.5 * tr)))
+            self.c_prec = self._truncated_gamma(a + 0.5 * len(rows) * d * m, b + 0.5 * tr)
             self.prior.K = self.c_prec * np.eye(m)
         self._smc = None
 

@@ -203,10 +203,11 @@ def test_model_settings_from_parameters_are_typed_and_checked():
     from lfd_segmentation.config import MODEL_PARAMETERS, config_from_parameters, parameter_defaults
 
     defaults = parameter_defaults()
-    assert set(defaults) == set(MODEL_PARAMETERS) and defaults["prior_mean"] == "zero" and defaults["k_precision"] == 1.0
-    cfg = config_from_parameters({"prior_mean": "identity", "k_precision": "100", "affine": "false", "ar_order": "2"},
-                                 chains=3, seed=7)
-    assert (cfg.prior_mean, cfg.k_precision, cfg.affine, cfg.ar_order, cfg.chains, cfg.seed) == ("identity", 100.0, False, 2, 3, 7)
+    assert set(defaults) == set(MODEL_PARAMETERS) and defaults["prior_mean"] == "identity" and defaults["k_precision"] == 1.0
+    cfg = config_from_parameters({"prior_mean": "zero", "k_precision": "100", "affine": "false", "ar_order": "2",
+                                  "resample_k_precision": "false"}, chains=3, seed=7)
+    assert (cfg.prior_mean, cfg.k_precision, cfg.affine, cfg.ar_order, cfg.chains, cfg.seed) == ("zero", 100.0, False, 2, 3, 7)
+    assert cfg.resample_k_precision is False
     assert isinstance(cfg.k_precision, float) and isinstance(cfg.ar_order, int)
     assert config_from_parameters(defaults) == SegmentationConfig()
     with pytest.raises(DataError, match="unknown segmentation setting 'kappa'"):

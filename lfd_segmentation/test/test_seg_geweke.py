@@ -187,25 +187,34 @@ def test_defaults_are_the_thesis_and_toolbox_settings():
     """Literal values from the sources, not SegmentationConfig() against itself:
     thesis Ch. 4.5 (p. 754 of the text): "the sampler 10 times for 1000 iterations each ... the
     segmentation from the 10 runs with the highest log likelihood"; toolbox test_Scott_Niekum.m:
-    ``K = inv(diag(1*ones(1,m)))``, ``M = zeros(d,m)``, ``nu = d+2``, ``meanSigma = 2.0*cov(diff(.))``
-    (diagonal), ``a_alpha = 1; b_alpha = 1; a_kappa = 100; b_kappa = 1; a_gamma = 0.1; b_gamma = 1``,
-    ``Ninit = 2``, r = 1; getModel.m: ``nu_delta = (nu-d-1)*meanSigma``."""
+    ``meanSigma = 2.0*cov(diff(.))`` (diagonal), ``a_alpha = 1; b_alpha = 1; a_kappa = 100; b_kappa = 1;
+    a_gamma = 0.1; b_gamma = 1``, ``Ninit = 2``, r = 1, ``nu = d+2;  %If oversegmenting, try d+6``,
+    ``K = inv(diag(1*ones(1,m)))``; getModel.m: ``nu_delta = (nu-d-1)*meanSigma``. The three documented
+    departures (config module docstring, issue 11): M = I, nu = d + 6, K = c I with c resampled from
+    the toolbox's K = I."""
     c = SegmentationConfig()
     assert (c.chains, c.iterations) == (10, 1000)
     assert c.ar_order == 1 and c.affine is False and c.initial_blocks == 2
     assert c.transition_gamma_prior == (1.0, 1.0)          # toolbox a_alpha, b_alpha (Dirichlet concentration)
     assert c.sticky_kappa_prior == (100.0, 1.0)            # a_kappa, b_kappa
     assert c.ibp_mass_prior == (0.1, 1.0)                  # a_gamma, b_gamma (the IBP mass)
-    assert c.resample_hyperparameters is True
+    assert c.resample_hyperparameters is True and c.split_merge is True
+    assert c.sigma_scale == 2.0 and c.resample_sigma_scale is False
+    assert c.prior_mean == "identity" and c.nu_offset == 6.0
+    assert c.k_precision == 1.0 and c.resample_k_precision is True and c.k_precision_prior == (1.0, 1.0)
     d = 8
     p = make_prior(d, d, c, np.full(d, 1.0))
-    np.testing.assert_array_equal(p.M, np.zeros((8, 8)))
+    np.testing.assert_array_equal(p.M, np.eye(8))
     np.testing.assert_array_equal(p.K, np.eye(8))
-    assert p.nu == 10.0
-    np.testing.assert_allclose(p.S0, (10 - 8 - 1) * 2.0 * np.eye(8))
-    # nu_offset moves nu but keeps the prior mean of Sigma (the first round scaled it the wrong way)
-    p6 = make_prior(d, d, c.replace(nu_offset=6.0), np.full(d, 1.0))
-    np.testing.assert_allclose(p6.S0 / (p6.nu - d - 1), 2.0 * np.eye(8))
+    assert p.nu == 14.0
+    np.testing.assert_allclose(p.S0, (14 - 8 - 1) * 2.0 * np.eye(8))
+    # the toolbox's own prior
+    t = make_prior(d, d, c.replace(prior_mean="zero", nu_offset=2.0), np.full(d, 1.0))
+    np.testing.assert_array_equal(t.M, np.zeros((8, 8)))
+    assert t.nu == 10.0
+    np.testing.assert_allclose(t.S0, (10 - 8 - 1) * 2.0 * np.eye(8))
+    # nu moves the IW's confidence but keeps the prior mean of Sigma (the first round scaled it the wrong way)
+    np.testing.assert_allclose(p.S0 / (p.nu - d - 1), t.S0 / (t.nu - d - 1))
 
 
 # -- preprocessing ---------------------------------------------------------------------------------------

@@ -114,11 +114,13 @@ def test_mode_sequence_prior_is_a_normalised_dirichlet_multinomial():
 
 
 def _one_feature_chain(Ys, seed, z_of=None):
-    """A chain on the given (T, d) sequences with every step forced into feature 0 (or into the features
-    ``z_of(i, T)`` gives), used by both experiments below."""
+    """A chain (default settings) on the given (T, d) sequences with every step forced into feature 0 (or
+    into the features ``z_of(i, T)`` gives), used by both experiments below. The prior's meanSigma is
+    scaled by the variance of the first differences, as core.prepare does."""
     data = [design([Y], 1, False) for Y in Ys]
     cfg = SegmentationConfig(initial_blocks=1)
-    ch = Chain(data, Ys[0].shape[1], cfg, seed=seed)
+    diff_var = np.vstack([np.diff(Y, axis=0) for Y in Ys]).var(axis=0, ddof=1)
+    ch = Chain(data, Ys[0].shape[1], cfg, seed=seed, S0_diag=diff_var)
     ch.F[:] = 0
     ch.alive[:] = False
     for i, s in enumerate(data):
@@ -150,11 +152,12 @@ def _two_mode_sequences(rng, T=200):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_a_true_split_is_proposed_well_and_accepted(seed):
     """Two clearly different modes forced into one feature: a split is accepted within a few proposals
-    and it recovers the two modes (issue 11: before the fix, 0 of 300 proposals were accepted)."""
+    and it recovers the two modes (issue 11: before the fix, 0 of 300 proposals were accepted; now
+    within 1-4 proposals, measured over 6 seeds)."""
     rng = np.random.default_rng(seed)
     Ys, truth = _two_mode_sequences(rng)
     ch = _one_feature_chain(Ys, seed)
-    for _ in range(5):
+    for _ in range(8):
         ch._split_merge()
         if ch.accept["split"][0]:
             break
