@@ -162,12 +162,13 @@ def run_repeat(cfg: ExperimentConfig, r: int, progress=None) -> RepeatResult:
                   prior_scale=cfg.igmm_prior_scale)
     sets = {"hand-coded": hand_coded_light_chain(),
             "IGMM": termination_sets_from_clusters(X, ig.labels, ig.means, ig.covariances, "IGMM")}
+    secs["igmm"] = time.time() - t0
     em_ll = {}
     for k in cfg.em_k:
         em = fit_em(X, int(k), cfg.em_restarts, seed=int(rng.integers(2 ** 31)))
         sets[f"E-M ({k})"] = termination_sets_from_clusters(X, em.labels, em.means, em.covariances, f"E-M ({k})")
         em_ll[int(k)] = em.log_likelihood
-    secs["cluster"] = time.time() - t0
+    secs["em"] = time.time() - t0 - secs["igmm"]
     tick()
     gest_tasks = [lightchain.random_task(rng) for _ in range(cfg.gestation_episodes)]
     gest_seeds = rng.integers(2 ** 31, size=cfg.gestation_episodes)
@@ -253,7 +254,8 @@ def _save_fig(fig, path: str) -> None:
     _atomic_write(path, buf.getvalue())
 
 
-def plot_clusters(samples: np.ndarray, labels: np.ndarray, path: str, n_points: int = 1000, seed: int = 0) -> None:
+def plot_clusters(samples: np.ndarray, labels: np.ndarray, path: str, n_points: int = 1000, seed: int = 0,
+                  title_suffix: str = "") -> None:
     """Figure 3.2: IGMM clusters projected onto (Green N/S, Green E/W) and (Green N/S, Blue N/S)."""
     import matplotlib
     matplotlib.use("Agg")
@@ -274,7 +276,8 @@ def plot_clusters(samples: np.ndarray, labels: np.ndarray, path: str, n_points: 
         ax.set_xlim(-10, 10)
         ax.set_ylim(-10, 10)
     axes[0].legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"IGMM clustering of agent-space subgoals ({idx.size} of {samples.shape[0]} points shown)")
+    fig.suptitle(f"IGMM clustering of agent-space subgoals{title_suffix}: {int(labels.max()) + 1} clusters "
+                 f"({idx.size} of {samples.shape[0]} points shown)")
     _save_fig(fig, path)
     plt.close(fig)
 
@@ -326,7 +329,7 @@ def write_outputs(cfg: ExperimentConfig, results: list[RepeatResult], out_dir: s
     summary = summarize(cfg, results)
     names = agent_names(cfg)
     plot_clusters(results[0].samples, results[0].igmm_labels, os.path.join(out_dir, "fig3_2_igmm_clusters.png"),
-                  seed=cfg.seed)
+                  seed=cfg.seed, title_suffix=" (repeat 1)")
     plot_performance(summary, ["none", "IGMM", "E-M (3)", "hand-coded"], os.path.join(out_dir, "fig3_3a_agents.png"),
                      "(a) Comparative performance of agents")
     plot_performance(summary, ["none"] + [f"E-M ({k})" for k in cfg.em_k], os.path.join(out_dir, "fig3_3b_em_k.png"),
