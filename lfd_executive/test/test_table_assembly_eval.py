@@ -139,3 +139,41 @@ def test_operator_counts_its_moves_in_the_simulator_and_stops_at_its_limit():
         op.before_close(sim, 0)                        # nothing happens once the limit is reached
         assert op.count == 1 and np.allclose(sim.object_poses()["leg"], after) and tool is not None
     assert not tae.SimulatedOperator(enabled=False)._allowed()
+
+
+def test_operator_robot_watches_the_closing_sample_and_the_idle_arm_holds_its_pose():
+    """A plan of the left arm that descends 2 cm and closes the gripper: the operator is asked once,
+    at the first closing sample, before the gripper closes; the right arm holds its joints."""
+    from types import SimpleNamespace
+
+    from lfd_sim_bridge.kinematics import Pr2Kinematics
+    from lfd_sim_bridge.scene import load_scene
+    from lfd_sim_bridge.sim import Pr2Sim
+
+    kin = Pr2Kinematics()
+    calls = []
+
+    class Spy(tae.SimulatedOperator):
+        def before_close(self, sim, arm):
+            calls.append(("close", arm, sim.gripper_target(arm)))
+
+        def after_primitive(self, sim, arm):
+            calls.append(("after", arm, sim.gripper_target(arm)))
+
+    with Pr2Sim(load_scene("table_assembly"), seed=0) as sim:
+        sim.step(int(round(0.3 / sim.dt)))
+        right0 = sim.arm_positions(1)
+        start = kin.fk(0, sim.arm_positions(0))
+        n = 21
+        times = np.linspace(0.0, 2.0, n)
+        poses = np.tile(start, (n, 1))
+        poses[:, 2] -= np.linspace(0.0, 0.02, n)
+        grippers = np.where(times < 1.5, sim.gripper_opening(0), sim.gripper_opening(0) - 0.03)
+        robot = tae.make_operator_robot(sim, kin, ["tabletop", "leg"], Spy(), use_fiducials=False)
+        ok, detail = robot.execute_plan(0, SimpleNamespace(times=times, poses=poses, grippers=grippers), None)
+        assert ok, detail
+        assert [c[:2] for c in calls] == [("close", 0), ("after", 0)]
+        assert calls[0][2] > 0.01            # asked before the closing command
+        assert calls[1][2] == 0.0            # the plan closed the gripper after it
+        assert np.max(np.abs(sim.arm_positions(1) - right0)) < 0.01
+        assert np.linalg.norm(kin.fk(0, sim.arm_positions(0))[:3] - poses[-1, :3]) < 0.01
