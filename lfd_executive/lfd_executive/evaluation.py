@@ -126,6 +126,10 @@ def score_segmentation(seg: Segmentation, bags_by_id: dict[str, pathlib.Path]) -
     if ham is not None:
         out["category_to_skill"] = {str(k): v for k, v in sorted(ham["mapping"].items())}
         out["teacher_skills"] = sorted(set(np.concatenate(truth).tolist()))
+        t_all, e_all = np.concatenate(truth), np.concatenate(est)
+        out["skill_categories"] = {   # per teacher skill: how many of its steps each category has
+            sk: {str(c): int(n) for c, n in zip(*np.unique(e_all[t_all == sk], return_counts=True))}
+            for sk in out["teacher_skills"]}
     return out
 
 
@@ -199,6 +203,10 @@ def format_scores(s: dict) -> list[str]:
         lines.append(f"Hamming distance to the teacher's phases ({len(s['hamming_demos'])} demonstrations, skills "
                      f"{', '.join(s['teacher_skills'])}; one matching for all): {s['hamming_to_teacher']:.3f}; "
                      "categories -> skills " + ", ".join(f"{k}->{v}" for k, v in s["category_to_skill"].items()))
+    if s.get("skill_categories"):
+        lines.append("steps of each teacher skill by category: " + "; ".join(
+            f"{sk} " + " ".join(f"{c}:{n}" for c, n in sorted(cs.items(), key=lambda kv: -kv[1]))
+            for sk, cs in s["skill_categories"].items()))
     if s["demos_without_teacher_phases"]:
         lines.append(f"no teacher phases for {', '.join(s['demos_without_teacher_phases'])} (not in the Hamming distance)")
     for d in s["per_demo"]:

@@ -35,6 +35,7 @@ def test_the_teachers_own_phases_score_perfectly(tmp_path, capsys):
     assert s["teacher_skills"] == ["grasp_lift", "place", "reach_red", "rest", "return_home"]
     assert s["hamming_demos"] == ["pp_01", "pp_02", "pp_03", "pp_04", "pp_05"]
     assert all(d["own"] == [] and d["hamming_to_teacher"] == 0.0 for d in s["per_demo"])
+    assert {sk: len(c) for sk, c in s["skill_categories"].items()} == {sk: 1 for sk in s["teacher_skills"]}
     # the command prints it and writes the JSON
     args = evaluation.argparse.Namespace(target=str(tmp_path / "seg.json"), bags=[str(BAGS)], json=str(tmp_path / "s.json"))
     assert evaluation.run(args) == 0
