@@ -93,9 +93,9 @@ def main() -> int:
         rng = np.random.default_rng(args.seed)
         groups = [g for g in ta.TRIAL_GROUPS if not args.only or g in args.only.split(",")]
         results.setdefault("groups", {})
-        for group in groups:
-            out = []
-            for k in range(args.groups):
+        for k in range(args.groups):          # the groups interleaved, so a partial run covers all
+            for group in groups:
+                out = results["groups"].setdefault(group, [])
                 cfg = ta.random_configuration(group, rng)
                 for mode in (("teacher",) if group == "straight" else ("teacher", "nominal+correction")):
                     with Pr2Sim(scene.with_object_poses(cfg), seed=args.seed + k) as sim:
@@ -104,8 +104,7 @@ def main() -> int:
                     out.append(r)
                     print(f"{group:16s} {k:2d} {mode:19s} {r['detail']}  {r['sim_s']:.1f} s sim, {r['wall_s']:.1f} s wall",
                           flush=True)
-                results["groups"][group] = out
-                save()
+                    save()
         for group, out in results["groups"].items():
             for mode in ("teacher", "nominal+correction"):
                 rs = [r for r in out if r["mode"] == mode]

@@ -250,9 +250,9 @@ def _pull_closer(ctx, arm) -> Iterator[ArmMotion]:
     leg = ctx.poses()[ta.LEG_ID]
     a = _leg_axis(leg)
     sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y, leg[2]])
-    ends = [s * (ta.LEG_LENGTH / 2 - 0.016) for s in (1, -1)]
+    ends = [s * (ta.LEG_LENGTH / 2 - 0.013) for s in (1, -1)]
     along = min(ends, key=lambda s: np.linalg.norm(leg[:3] + s * a - sh))
-    yield from _grasp_leg(ctx, arm, along, False, "pull_closer", "pull_closer", above_range=(0.04, 0.06))
+    yield from _grasp_leg(ctx, arm, along, False, "pull_closer", "pull_closer", above_range=(0.03, 0.05))
     if ctx.sim.held_object(arm) != ta.LEG_ID:
         raise TeacherError("table_assembly: the grasp near the leg's end missed")
     # pull towards the shoulder until the centre is comfortably within reach (+3 cm)
@@ -426,13 +426,23 @@ def _switch_arms(ctx, a, b) -> Iterator[ArmMotion]:
     top = ctx.poses()[ta.TABLETOP_ID]
     Rt = quat_to_matrix(top[3:])
     side = 1.0 if a == 0 else -1.0
-    # the open hand presses down on the board, the pad tips (2 cm ahead of the tool frame) 3 mm in
+    # the closed hand presses down on the board, the pad tips (2 cm ahead of the tool frame) 3 mm in
     hold = None
     for _ in range(12):
-        # on the arm's own half of the board, 15-25 cm from the leg (the hole is on the other
-        # arm's side): the arm stays clear of the leg and of the other arm
-        spot = top[:3] + Rt @ np.array([rng.uniform(-0.08, 0.04), side * rng.uniform(0.05, 0.11), ta.TABLETOP_SIZE[2] / 2])
-        cand = np.concatenate([spot + [0, 0, 0.02 - 0.003], down_quat(rng.uniform(-0.4, 0.4) + rng.choice([0, np.pi / 2]))])
+        # on the board's front corner on the arm's side, 5-7 cm from the leg, the closed hand's
+        # pads across the line to the leg: the arm comes in from its side in front of the leg and
+        # never reaches over it (from anywhere else the forearm passes over the leg)
+        spot = top[:3] + Rt @ np.array([rng.uniform(-0.14, -0.12), side * rng.uniform(0.135, 0.143), ta.TABLETOP_SIZE[2] / 2])
+        # the hand leans 35-40 deg towards the leg, so that the palm and wrist (18 cm up the tool's
+        # axis) stay 10 cm or more away from it
+        hole_w = top[:3] + Rt @ ta.HOLE_IN_TOP
+        d = np.r_[(hole_w - spot)[:2], 0.0]
+        d /= np.linalg.norm(d)
+        lean = np.deg2rad(rng.uniform(35, 40))
+        x = np.sin(lean) * d + np.cos(lean) * np.array([0, 0, -1.0])
+        y = np.cross([0, 0, 1.0], d)
+        tip = spot + [0, 0, -0.003] - 0.02 * x          # the pad tips 3 mm into the board
+        cand = np.concatenate([tip, matrix_to_quat(np.column_stack([x, y, np.cross(x, y)]))])
         if ctx.reachable(a, cand) and ctx.reachable(a, _with_z(cand, 0.08)):
             hold = cand
             break
@@ -443,6 +453,7 @@ def _switch_arms(ctx, a, b) -> Iterator[ArmMotion]:
     yield ctx.transfer(a, _with_z(back, rng.uniform(0.10, 0.13)), "switch_arms", mean_speed=0.12, min_time=0.8)
     yield ctx.transfer(a, _with_z(hold, 0.08), "hold_tabletop", mean_speed=0.20, min_time=1.4)
     pl = ctx.planner(a)
+    pl.grip(0.0, "hold_tabletop")
     pl.move(hold, "hold_tabletop", mean_speed=0.06, min_time=0.8)
     yield ctx.motion(a, pl, "holding the tabletop")
 

@@ -1,6 +1,6 @@
 # Thesis Ch. 5.4.1: partially assemble a small table (an IKEA LACK side table, scaled to the PR2's
 # reach; sizes and the screw model in lfd_sim_bridge/table_assembly.py). The tabletop lies upside
-# down in front of the robot, its threaded hole near the front corner on the right; one leg lies on the
+# down in front of the robot, its threaded hole near the left front corner; one leg lies on the
 # table to its left, its screw end pointing left. Each carries its own ArUco fiducial on its
 # upward face. The leg's pose is given in full (it lies on its side): see
 # table_assembly.leg_pose_spec(x, y, yaw_deg) for configurations.
