@@ -329,3 +329,26 @@ def test_lfd_record_stops_waiting_when_a_node_dies(ros_node):
     assert time.monotonic() - t0 < 60   # (the answer would have been waited for 600 s)
     with pytest.raises(RuntimeError, match="did not answer within 0 s"):
         _call(ros_node, NeverAnswers(), None, timeout=0.2, watch=lambda: None)
+
+
+def test_ctrl_c_during_lfd_learn_says_interrupted_and_writes_nothing(tmp_path):
+    """Ctrl-C (SIGINT to the command's process group, as a terminal sends it) while `lfd learn`
+    works: one line 'lfd learn: interrupted', status 130, no traceback, no model folder."""
+    import time
+
+    proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "lfd"), "learn", str(PP), "--out", str(tmp_path / "m"),
+                             "--chains", "2", "--iterations", "100000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # even if ours is ignored
+    try:
+        time.sleep(6)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    lines = [x for x in err.replace("\r", "\n").splitlines() if x.strip()]
+    assert proc.returncode == 130 and lines[-1] == "lfd learn: interrupted", err
+    assert "Traceback" not in err
+    assert not (tmp_path / "m").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]

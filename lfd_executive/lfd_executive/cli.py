@@ -55,6 +55,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:   # Ctrl-C while a subcommand is still being imported or parsed
+        print(f"\nlfd{' ' + argv[0] if argv else ''}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str]) -> int:
     parser = build_parser()
     if not argv:
         parser.print_help()

@@ -208,10 +208,19 @@ def _run_pool(tasks, jobs, emit, done_count, cancel):
     spec = getattr(main, "__spec__", None) if main is not None else None
     if main is not None:
         main.__spec__ = None
+    # The workers start with SIGINT ignored (inherited across their exec): a Ctrl-C while they
+    # import would print their tracebacks; Ctrl-C is the parent's business (see _init_worker).
+    import signal
+    import threading
+
+    in_main = threading.current_thread() is threading.main_thread()
+    old_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if in_main else None
     try:
         q = ctx.Queue()
         pool = ctx.Pool(jobs, initializer=_init_worker, initargs=(q,))
     finally:
+        if in_main:
+            signal.signal(signal.SIGINT, old_sigint)
         if main is not None:
             main.__dict__.update(hidden)
             main.__spec__ = spec
