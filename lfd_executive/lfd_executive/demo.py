@@ -191,6 +191,15 @@ class GroundTruth:
         return dict(self.poses)
 
 
+def ground_truth_in_world(scene, kinematics, poses: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The simulator's ground-truth poses as the bridge publishes them (/fiducials/ground_truth:
+    torso frame) in the scene's world frame, where the judges' table and scene poses are."""
+    from lfd_data.geometry import pose_compose
+
+    torso = pose_compose(scene.robot.base, kinematics.torso_pose_in_base(scene.robot.torso_lift))
+    return {k: pose_compose(torso, np.asarray(p, float)) for k, p in poses.items()}
+
+
 def judge_pick_and_place(scene, poses: dict[str, np.ndarray]) -> tuple[bool, str]:
     """Red block resting on the green block: bottom on the top face (<= 1.5 cm), centre over it,
     and the green block standing upright on the table (not knocked over, not pushed off it)."""
@@ -265,7 +274,7 @@ def run_trial(graph, truth, args, model_dir, base_scene, config: dict, number: i
         judged, detail = judge_whiteboard(scene, trace)
         detail += f" [{len(trace)} ground-truth samples]"
     else:
-        judged, detail = judge_pick_and_place(scene, poses)
+        judged, detail = judge_pick_and_place(scene, ground_truth_in_world(scene, kinematics, poses))
     success = bool(res.success and judged)
     trial.update(success=success, status="success" if success else "failure",
                  detail=(detail if res.success else f"replay: {res.message}; {detail}"),
