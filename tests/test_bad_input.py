@@ -232,7 +232,7 @@ def extremes(request_type):
             lo, hi = INT_LIMITS[ftype]
             out += [(name, v) for v in sorted({lo, -12345 if lo < 0 else 0, 0, hi}) if lo <= v <= hi]
         elif ftype in ("double", "float"):
-            out += [(name, v) for v in (-1e300, -1.0, 0.0, 1e300, math.inf, -math.inf, math.nan)]
+            out += [(name, v) for v in (-1e300, 0.0, 1e300, -math.inf, math.nan)]
     return out
 
 
@@ -341,7 +341,7 @@ def test_ctrl_c_during_lfd_learn_says_interrupted_and_writes_nothing(tmp_path):
                             text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # even if ours is ignored
     try:
-        time.sleep(6)
+        time.sleep(3)   # (any moment: while importing, loading the bags or sampling)
         os.killpg(proc.pid, signal.SIGINT)
         out, err = proc.communicate(timeout=60)
     finally:

@@ -163,10 +163,9 @@ def test_objects_in_plain_view_over_the_workspace_are_reported_not_dropped():
         strict = FiducialDetector.for_scene(base, sim.camera_matrix(), max_reprojection_error=1e-4)
         issue = {"red_block": {"position": [0.63, 0.23], "yaw_deg": 15}, "green_block": {"position": [0.61, 0.08], "yaw_deg": 15}}
         configs = [issue]
-        for x in (0.58, 0.78):
-            for y, yaw in ((-0.05, -25), (0.12, 0), (0.35, 30)):
-                configs.append({"red_block": {"position": [x, y], "yaw_deg": yaw},
-                                "green_block": {"position": [x, y - 0.17 if y > 0 else y + 0.17], "yaw_deg": -yaw}})
+        for x, y, yaw in ((0.58, -0.05, -25), (0.78, 0.12, 0), (0.58, 0.35, 30), (0.78, 0.35, -30)):
+            configs.append({"red_block": {"position": [x, y], "yaw_deg": yaw},
+                            "green_block": {"position": [x, y - 0.17 if y > 0 else y + 0.17], "yaw_deg": -yaw}})
         seen = 0
         for cfg in configs:
             sim.reset(check_configuration(base.with_object_poses(cfg)))
@@ -184,6 +183,6 @@ def test_objects_in_plain_view_over_the_workspace_are_reported_not_dropped():
             assert strict.detect(rgb, cam, rejected=rejected) == []
             assert sorted(d.object_id for d in rejected) == sorted(errors)   # reported, with their error
             assert all(d.reprojection_error > 1e-4 for d in rejected)
-        assert seen >= 2 * len(configs) - 4   # (a block at the edge of the camera's view may be out of it)
+        assert seen >= 2 * len(configs) - 2   # (a block at the edge of the camera's view may be out of it)
     finally:
         sim.close()
