@@ -155,8 +155,9 @@ def _decision_dict(decision) -> dict:
 
 
 def write_model(model: TaskModel, model_dir: str | pathlib.Path, overwrite: bool = False,
-                progress: Callable[[LearningProgress], None] | None = None) -> pathlib.Path:
-    """Write the model files and its pictures (segmentation plot, FSA before/after splitting)."""
+                progress: Callable[[LearningProgress], None] | None = None, pictures: bool = True) -> pathlib.Path:
+    """Write the model files and (``pictures``) its pictures: segmentation plot, FSA before/after
+    splitting (rendering them takes seconds, minutes for hundreds of segments; replay needs none)."""
     from lfd_data.atomic import directory_aside
     from lfd_segmentation.plot import plot_segmentation
 
@@ -168,12 +169,13 @@ def write_model(model: TaskModel, model_dir: str | pathlib.Path, overwrite: bool
     seg = model.segmentation
     # Written aside and swapped in only when complete: a failure leaves an old model as it was.
     with directory_aside(root) as staged:
-        plot_segmentation([(f"{d.demo_id} ({ARM_NAMES[d.arm]})", by_id[d.demo_id].arm_state(d.arm), d.labels) for d in seg.demos],
-                          str(staged / "segmentation.png"),
-                          title=f"BP-AR-HMM segmentation (seed {seg.seed}, {seg.num_motion_categories} motion categories)")
-        model.fsa_basic.render(str(staged / "fsa_basic.png"))
-        model.fsa_split.render(str(staged / "fsa.png"))
-        model.pictures = {"segmentation": "segmentation.png", "fsa_basic": "fsa_basic.png", "fsa": "fsa.png"}
+        if pictures:
+            plot_segmentation([(f"{d.demo_id} ({ARM_NAMES[d.arm]})", by_id[d.demo_id].arm_state(d.arm), d.labels)
+                               for d in seg.demos], str(staged / "segmentation.png"),
+                              title=f"BP-AR-HMM segmentation (seed {seg.seed}, {seg.num_motion_categories} motion categories)")
+            model.fsa_basic.render(str(staged / "fsa_basic.png"))
+            model.fsa_split.render(str(staged / "fsa.png"))
+        model.pictures = {"segmentation": "segmentation.png", "fsa_basic": "fsa_basic.png", "fsa": "fsa.png"} if pictures else {}
         model.save(staged, overwrite=True, atomic=False)
     report(LearningProgress("done", 1.0, f"model written to {root}"))
     return root

@@ -51,6 +51,7 @@ class LearningNode(Node):
         self.declare_parameter("dmp_basis", "fourier")
         self.declare_parameter("stage_wait_timeout", 10.0)  # s to find every stage node before a job
         self.declare_parameter("stage_timeout", 600.0)      # s for a stage service to answer (the segment goal: no limit)
+        self.declare_parameter("pictures", True)            # render the model's pictures (segmentation, FSAs)
         # the BP-AR-HMM's model settings (lfd_segmentation.config.MODEL_PARAMETERS, e.g. the MNIW
         # prior that the thesis adjusted for simulated data), the same as segmentation_node's
         for name, value in parameter_defaults().items():
@@ -107,12 +108,15 @@ class LearningNode(Node):
             demos = [demonstration_from_msg(m) for m in request.demonstrations]
             demos += load_demonstrations(list(request.bag_paths)) if request.bag_paths else []
             config = self._config(request)
+            self._stages.wait_timeout = float(self.get_parameter("stage_wait_timeout").value)   # (may be set at run time)
+            self._stages.call_timeout = float(self.get_parameter("stage_timeout").value)
             self.get_logger().info(f"learning from {len(demos)} demonstrations, {config.chains} chains x "
                                    f"{config.iterations} iterations, seed {config.seed}")
             model = learn_task(demos, config, progress=progress, cancel=cancel, stages=self._stages)
             if self._stop.is_set():
                 raise LearningCancelled("shutting down")
-            root = write_model(model, request.model_dir, overwrite=request.overwrite, progress=progress)
+            root = write_model(model, request.model_dir, overwrite=request.overwrite, progress=progress,
+                               pictures=bool(self.get_parameter("pictures").value))
             response.success, response.message, response.model_dir = True, f"model written to {root}", str(root)
             times = sorted(started.items(), key=lambda kv: kv[1])
             self.get_logger().info(f"model written to {root} in {time.monotonic() - times[0][1]:.1f} s: " + ", ".join(

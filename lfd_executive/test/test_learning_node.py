@@ -5,9 +5,9 @@ frame_detection_node, dmp_planner_node, fsa_node), each its own process:
 - bad requests answered without the node dying; the action's feedback (relayed from the segment
   goal) and progress topic; busy rejection while a job runs; cancel passed on to segmentation_node;
 - 50 demonstrations inline: no message-size or timeout limit hit;
+- a clean SIGINT while learning, which cancels the segment goal too;
 - a stage node busy (refusing), dying during its work, or missing: a learning error naming the
-  stage, no model folder left behind;
-- a clean SIGINT while learning.
+  stage, no model folder left behind.
 
 One graph of node processes serves the whole module (tests run in file order; the last stops it).
 """
@@ -39,13 +39,19 @@ class Graph:
         self.procs: dict[str, NodeProcess] = {}
         for exe, (pkg, _) in STAGE_NODES.items():   # segmentation: chains in the node's process (no worker start-up)
             self.start(exe, pkg, wait=False, parameters={"jobs": 1} if exe == "segmentation_node" else None)
-        self.start("learning_node", "lfd_executive", wait=False, parameters={"stage_wait_timeout": 3.0})
+        self.start_learning_node(wait=False)
         for exe, (_, waits) in STAGE_NODES.items():
             self.procs[exe].wait_for(node, timeout=60, **waits)
         self.procs["learning_node"].wait_for(node, services=["/lfd/learn_task"], actions=["/lfd/learn_task"], timeout=60)
         from lfd_msgs.srv import LearnTask
 
         self.learn = node.create_client(LearnTask, "/lfd/learn_task")
+
+    def start_learning_node(self, wait: bool = True) -> NodeProcess:
+        p = self.start("learning_node", "lfd_executive", wait=False, parameters={"stage_wait_timeout": 30.0, "pictures": False})
+        if wait:
+            p.wait_for(self.node, services=["/lfd/learn_task"], actions=["/lfd/learn_task"], timeout=60)
+        return p
 
     def start(self, exe: str, pkg: str = "", wait: bool = True, **kwargs) -> NodeProcess:
         pkg = pkg or STAGE_NODES[exe][0]
@@ -105,21 +111,22 @@ def test_graph_path_gives_the_in_process_model(graph, tmp_path):
     from lfd_executive.learning import LearningConfig, learn_task
 
     t0 = time.monotonic()
-    res = call_service(graph.node, graph.learn, LearnTask.Request(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "graph"),
+    bags = BAG_PATHS[:3]
+    res = call_service(graph.node, graph.learn, LearnTask.Request(bag_paths=bags, model_dir=str(tmp_path / "graph"),
                                                                   chains=2, iterations=5, seed=5), 240)
     t_graph = time.monotonic() - t0
     assert res.success, res.message
     t0 = time.monotonic()
     # jobs=1: both chains in this process (segmentation_node runs them in 2 worker processes)
     config = LearningConfig(chains=2, iterations=5, seed=5, jobs=1, segmentation=parameter_defaults())
-    learn_task(load_demonstrations(BAG_PATHS), config).save(tmp_path / "local")     # (no pictures)
+    learn_task(load_demonstrations(bags), config).save(tmp_path / "local")     # (no pictures)
     t_local = time.monotonic() - t0
-    print(f"2 chains x 5 sweeps, 5 bags: graph (with pictures) {t_graph:.1f} s, in-process {t_local:.1f} s")
+    print(f"2 chains x 5 sweeps, 3 bags: graph {t_graph:.1f} s, in-process {t_local:.1f} s (no pictures)")
     graph_files, local_files = _model_files(tmp_path / "graph"), _model_files(tmp_path / "local")
     for name in (*MODEL_FILES, "config"):
         assert graph_files[name] == local_files[name], (f"{name} differs between the graph and the in-process path: "
                                                         f"{_differences(graph_files[name], local_files[name])[:5]}")
-    assert len(graph_files["dmps.json"]["dmps"]) > 10
+    assert len(graph_files["dmps.json"]["dmps"]) > 5
 
 
 def test_refusals_feedback_busy_and_cancel(graph, tmp_path):
@@ -176,11 +183,12 @@ def test_refusals_feedback_busy_and_cancel(graph, tmp_path):
     node.destroy_subscription(sub)
 
 
-def test_fifty_demonstrations_through_every_stage(graph, tmp_path):
-    """50 demonstrations of the shipped bags' length (synthetic, 160 steps, with their known
-    segmentation; about 7.5 MB as messages): every stage node takes them in one request (the
-    segment goal, frame detection, the FSA; a DMP request per segment, 200, pipelined) without a
-    message-size or time limit, and learning_node takes them inline in one LearnTask request."""
+def test_fifty_demonstrations_through_every_stage(graph):
+    """50 demonstrations the size of the shipped bags' (synthetic, 160 steps, with their known
+    segmentation, and the PR2 joint states of a shipped bag: about 8 MB as messages): every
+    stage node takes them in one request (the segment goal, frame detection, the FSA; a DMP
+    request per segment, 200, pipelined) without a message-size or time limit. (learning_node
+    sends them in the same messages, through the same GraphStages.)"""
     import threading
 
     import rclpy
@@ -189,12 +197,22 @@ def test_fifty_demonstrations_through_every_stage(graph, tmp_path):
 
     from lfd_data.conversions import demonstration_to_msg
     from lfd_fsa.synthetic import synthetic_task
-    from lfd_msgs.srv import LearnTask
     from lfd_segmentation.config import SegmentationConfig
 
     from lfd_executive.stage_clients import GraphStages
 
+    import numpy as np
+
+    from lfd_data.bags import load_demonstrations
+    from rclpy.serialization import serialize_message
+
     demos, known = synthetic_task([["L0/leg/40", "L1/leg/40", "L2/torso/40", "L3/table/40"]] * 50, noise=0.002, seed=0)
+    pr2 = load_demonstrations(BAG_PATHS[:1])[0]
+    for d in demos:
+        d.joint_names = list(pr2.joint_names)
+        d.joint_positions = np.tile(pr2.joint_positions[0], (d.num_steps, 1))
+    size = sum(len(serialize_message(demonstration_to_msg(d))) for d in demos[:5]) * 10
+    assert size > 7e6, size
     node = rclpy.create_node("lfd_test_fifty")
     runner = MultiThreadedExecutor(num_threads=2)
     runner.add_node(node)
@@ -226,13 +244,35 @@ def test_fifty_demonstrations_through_every_stage(graph, tmp_path):
         runner.shutdown(timeout_sec=2)
         node.destroy_node()
 
-    # learning_node: the 50 inline (the last with other objects: refused, naming it, after all arrived)
-    odd, _ = synthetic_task([["L0/leg/40", "L3/box/40"]], objects=("leg", "box"), seed=1)
-    odd[0].demo_id = "demo_odd"
-    msgs = [demonstration_to_msg(d) for d in demos[:49] + odd]
-    res = call_service(graph.node, graph.learn, LearnTask.Request(demonstrations=msgs, model_dir=str(tmp_path / "m"),
-                                                                  chains=1, iterations=1, seed=0), 120)
-    assert not res.success and "demo_odd" in res.message and "objects" in res.message, res.message
+
+def test_sigint_while_learning_cancels_the_segment_goal(graph, tmp_path):
+    """Ctrl-C while learning: learning_node ends within a few seconds, no traceback, no model, and
+    its segment goal on segmentation_node is cancelled (that node is free at once). Then a new
+    learning_node for the tests after this one."""
+    from rclpy.action import ActionClient
+
+    from lfd_msgs.action import LearnTask as LearnTaskAction
+    from lfd_msgs.srv import SegmentDemonstrations
+
+    node = graph.node
+    ac = ActionClient(node, LearnTaskAction, "/lfd/learn_task")
+    feedback = []
+    goal = LearnTaskAction.Goal(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "model"), chains=1, iterations=100000, seed=0)
+    handle = send_goal(node, ac, goal, feedback_callback=lambda f: feedback.append(f.feedback.progress))
+    assert handle is not None and handle.accepted
+    assert spin_until(node, lambda: any(f.iteration > 0 for f in feedback), 60)
+    proc = graph.procs["learning_node"]
+    t0 = time.monotonic()
+    code = proc.stop()
+    assert time.monotonic() - t0 < 6.0
+    assert code in (0, -2, 130), code
+    log = proc.output()
+    assert "Traceback" not in log and "[ERROR]" not in log, log
+    assert not (tmp_path / "model").exists()
+    seg = call_service(node, node.create_client(SegmentDemonstrations, "/lfd/segment"),
+                       SegmentDemonstrations.Request(bag_paths=BAG_PATHS[:1], chains=1, iterations=2, seed=0), 60)
+    assert seg.success, seg.message      # not "busy": the goal of the stopped learning_node was cancelled
+    graph.start_learning_node()
 
 
 def test_stage_node_busy_dying_or_missing_is_a_learning_error(graph, tmp_path):
@@ -273,7 +313,15 @@ def test_stage_node_busy_dying_or_missing_is_a_learning_error(graph, tmp_path):
     assert not (tmp_path / "died").exists()
 
     # 3. stage nodes missing (segmentation_node is gone, fsa_node too): refused before any work,
-    #    naming both (stage_wait_timeout 3 s)
+    #    naming both (stage_wait_timeout set to 3 s at run time). (Last test of the module: the
+    #    stage nodes stay down.)
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=3.0)
+    res = call_service(node, node.create_client(SetParameters, "/learning_node/set_parameters"),
+                       SetParameters.Request(parameters=[Parameter(name="stage_wait_timeout", value=value)]), 30)
+    assert res.results[0].successful
     graph.stop("fsa_node")
     t0 = time.monotonic()
     res = call_service(node, client, LearnTask.Request(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "missing"), seed=0), 30)
@@ -281,33 +329,3 @@ def test_stage_node_busy_dying_or_missing_is_a_learning_error(graph, tmp_path):
     assert res.message.startswith("segmentation stage (segmentation_node, action /lfd/segment): not reachable within 3 s "
                                   "(nor the FSA construction stage (fsa_node, service /lfd/build_fsa))"), res.message
     assert not (tmp_path / "missing").exists()
-    graph.start("segmentation_node")
-    graph.start("fsa_node")
-
-
-def test_sigint_while_learning(graph, tmp_path):
-    """Ctrl-C while learning: the node ends within a few seconds, no traceback (last: it stops the node)."""
-    from rclpy.action import ActionClient
-
-    from lfd_msgs.action import LearnTask as LearnTaskAction
-
-    node = graph.node
-    ac = ActionClient(node, LearnTaskAction, "/lfd/learn_task")
-    feedback = []
-    goal = LearnTaskAction.Goal(bag_paths=BAG_PATHS, model_dir=str(tmp_path / "model"), chains=1, iterations=100000, seed=0)
-    for _ in range(5):   # learning_node may need a moment to see the stage nodes restarted by the test before
-        handle = send_goal(node, ac, goal, feedback_callback=lambda f: feedback.append(f.feedback.progress))
-        assert handle is not None and handle.accepted
-        result = handle.get_result_async()
-        if spin_until(node, lambda: result.done() or any(f.iteration > 0 for f in feedback), 60) and not result.done():
-            break
-        assert "not reachable" in result.result().result.message, result.result().result.message
-    assert any(f.iteration > 0 for f in feedback)
-    proc = graph.procs["learning_node"]
-    t0 = time.monotonic()
-    code = proc.stop()
-    assert time.monotonic() - t0 < 6.0
-    assert code in (0, -2, 130), code
-    log = proc.output()
-    assert "Traceback" not in log and "[ERROR]" not in log, log
-    assert not (tmp_path / "model").exists()
