@@ -90,6 +90,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="table_assembly: the trials to run, e.g. 1,5-7 (default all 10)")
     p.add_argument("--assists", choices=("both", "on", "off"), default="both",
                    help="table_assembly: replay with the simulated operator's assists, without, or both (default)")
+    p.add_argument("--corrections", choices=("bags", "live"), default="bags",
+                   help="table_assembly: FSA-IC's corrections from the shipped correction bags (default) or live "
+                        "(replay, interrupt at the contingency, the teacher's correction, relearn)")
 
 
 class Graph:

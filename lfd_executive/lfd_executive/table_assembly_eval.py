@@ -349,7 +349,10 @@ def run_trial(model, method: str, configuration: dict, *, assists: bool, seed: i
         result = replayer.run(timeout=timeout)
         sim.hold()
         sim.step(int(round(1.0 / sim.dt)))
-        verdict = ta.judge(sim)
+        # a replay stopped by a plan the arm cannot follow before it ever held the leg: out of reach
+        # (the judge's reason for it), as the far-away trials fail on the real robot
+        unreachable = result.message.startswith("unreachable") and not sim.table_assembly.screw.state.leg_ever_held
+        verdict = ta.judge(sim, result.message if unreachable else "")
         sim_time = sim.time
     return {"success": bool(verdict.success), "assists": operator.count, "assist_moves": operator.moves,
             "reason": verdict.reason.split(":")[0] if verdict.reason else "", "verdict": str(verdict),
@@ -357,6 +360,76 @@ def run_trial(model, method: str, configuration: dict, *, assists: bool, seed: i
             "primitives": [{"node": r.node, "arm": r.arm, "frame": r.coordinate_frame, "success": r.success,
                             "detail": r.detail} for r in result.executed],
             "sim_s": round(sim_time, 1), "wall_s": round(time.perf_counter() - t0, 1)}
+
+
+def live_correction(model, configuration: dict, demo_id: str, seed: int, kinematics=None, use_fiducials: bool = True,
+                    timeout: float = 900.0):
+    """Thesis Ch. 5.3.3, Algorithm 5 step 6, in-process: replay ``model`` with FSA-split in
+    ``configuration``; the operator interrupts at the contingency (a primitive that closed a gripper
+    ended with the leg in no hand, or the replay stopped before the leg was ever held) and the
+    teacher demonstrates the correction from the state the robot is in, recorded as a correction
+    demonstration. Returns (Demonstration or None when no contingency arose, what happened)."""
+    import threading
+
+    from lfd_sim_bridge import table_assembly as ta
+    from lfd_sim_bridge.kinematics import Pr2Kinematics
+    from lfd_sim_bridge.scene import load_scene
+    from lfd_sim_bridge.sim import Pr2Sim
+    from lfd_sim_bridge.teacher import TeacherError
+
+    from lfd_executive.offline import SimRobot
+    from lfd_executive.replay import TaskReplayer
+
+    kin = kinematics or Pr2Kinematics()
+    with Pr2Sim(load_scene(TASK).with_object_poses(configuration), seed=seed) as sim:
+        sim.step(int(round(0.3 / sim.dt)))
+        robot = SimRobot(sim, kin, model.demonstrations[0].object_ids, use_fiducials=use_fiducials)
+        cancel = threading.Event()
+        why = []
+
+        def watch(record, n):
+            closed = sim.gripper_target(record.arm) < 0.005
+            held = any(sim.held_object(a) == ta.LEG_ID for a in (0, 1))
+            if closed and not held and not sim.table_assembly.screw.state.leg_ever_held:
+                why.append(f"after {record.node} the {('left', 'right')[record.arm]} gripper is closed on nothing "
+                           f"({sim.last_grasp_miss[record.arm] or 'the leg out of reach'})")
+                cancel.set()
+
+        result = TaskReplayer(model, robot, method="fsa-split").run(timeout=timeout, progress=watch, cancel=cancel)
+        sim.hold()
+        if not why:
+            if sim.table_assembly.screw.state.leg_ever_held or result.success:
+                return None, {"interrupted": False, "replay": result.message}
+            why.append(f"the replay stopped before the leg was held ({result.message})")
+        info = {"interrupted": True, "why": why[0], "replay": result.message}
+        try:
+            demo, _ = record_teacher_demonstration(sim, demo_id, seed, kin, from_current_state=True, is_correction=True)
+        except TeacherError as exc:
+            info["teacher"] = f"failed: {exc}"
+            return None, info
+        sim.step(int(round(1.0 / sim.dt)))
+        info["teacher"] = str(ta.judge(sim))
+        return demo, info
+
+
+def live_corrections(model, out_dir, seed: int, root: pathlib.Path, log=print):
+    """The two contingencies of Ch. 5.4.1 met live: in configurations 9 (difficult angle) and 10
+    (far away) of bags/table_assembly/configurations.yaml the model is replayed, interrupted at the
+    contingency and corrected by the teacher (:func:`live_correction`); the corrections are written
+    as bags to ``out_dir``. Returns (corrections, what happened per configuration)."""
+    from lfd_data.bags import write_demonstration_bag
+    from lfd_sim_bridge.scene import load_configurations
+
+    _, configs = load_configurations(root / "bags" / TASK / "configurations.yaml")
+    out, info = [], {}
+    for group, i in CORRECTIONS.items():
+        demo, what = live_correction(model, configs[i], f"ta_live_{group}", seed=seed * 1000 + 100 + i)
+        info[group] = what
+        log(f"  live correction, {group} (configuration {i + 1}): {what}")
+        if demo is not None:
+            write_demonstration_bag(pathlib.Path(out_dir) / demo.demo_id, demo)
+            out.append(demo)
+    return out, info
 
 
 # -- learning -----------------------------------------------------------------------------------------
@@ -451,7 +524,7 @@ def write_report(out: pathlib.Path, info: dict, trials: list[dict], columns: lis
     for t in trials:
         for m, per in t["methods"].items():
             for k, r in per.items():
-                if not r["success"]:
+                if not r["success"] and not r.get("same_as_with_assists"):
                     lines.append(f"- trial {t['index']} ({t['group']}), {m}, {k.replace('_', ' ')}: {r['verdict']}; "
                                  f"replay: {r['replay_message']}")
     lines += ["", "## Assists", ""]
@@ -525,12 +598,12 @@ def run(args) -> int:
     demos = [d for d in loaded if not d.is_correction]
     corrections = [d for d in loaded if d.is_correction]
     need_ic = "fsa-ic" in columns
-    if need_ic and not corrections:
+    if need_ic and not corrections and getattr(args, "corrections", "bags") != "live":
         raise DataError("FSA-IC needs correction demonstrations (is_correction) among the bags; none found")
     print(f"lfd demo: table_assembly, seed {args.seed}, {len(demos)} demonstrations, {len(corrections)} corrections, "
           f"methods {', '.join(columns)}, trials {', '.join(str(t['index']) for t in trials)}, assists {assists}", flush=True)
 
-    models = {}
+    models, live_info = {}, None
     if args.model:
         models["model"] = TaskModel.load(args.model)
         if need_ic:
@@ -540,6 +613,10 @@ def run(args) -> int:
         if any(c != "fsa-ic" for c in columns):
             models["model"] = learn(demos, out / "model", seed=args.seed, chains=args.chains, iterations=args.iterations,
                                     segmentation=seg, log=lambda s: print("  " + s, flush=True))
+        if need_ic and getattr(args, "corrections", "bags") == "live":
+            corrections, live_info = live_corrections(models["model"], out / "corrections", seed=args.seed, root=root)
+            if not corrections:
+                raise DataError("live corrections: no contingency arose in the correction configurations; nothing to relearn with")
         if need_ic:
             models["model_ic"] = learn(demos + corrections, out / "model_ic", seed=args.seed, chains=args.chains,
                                        iterations=args.iterations, segmentation=seg, log=lambda s: print("  " + s, flush=True))
@@ -547,7 +624,8 @@ def run(args) -> int:
     kin = Pr2Kinematics()
     info = {"task": TASK, "seed": args.seed, "chains": args.chains, "iterations": args.iterations,
             "demonstrations": [d.demo_id for d in demos], "corrections": [d.demo_id for d in corrections],
-            "corrections_source": "correction bags", "perception": "the head camera's fiducials",
+            "corrections_source": "correction bags" if live_info is None else "live: interrupt, the teacher's correction, relearn",
+            "live_corrections": live_info, "perception": "the head camera's fiducials",
             "configurations": str(args.configurations or NOVEL)}
     for t in trials:
         t["methods"] = {}
