@@ -47,16 +47,10 @@ TASKS = {
     # ground_truth_hz 10 (default: the fiducial rate, 5 Hz): the trials are judged on /fiducials/ground_truth,
     # and a pen stroke of the X (about 1 s on the board) then has about 10 samples instead of 5.
     # The fiducials the robot sees (ArUco detection on rendered images) stay at their 5 Hz.
-    # segmentation: the MNIW prior adjusted for these simulated demonstrations (thesis Ch. 4.5: "in the
-    # simulated experiments, we adjust the matrix-normal inverse-Wishart prior on the dynamic
-    # parameters"): A centred on the identity (a random walk) with column precision 100, so modes
-    # differ by how the pose moves (speed, direction) rather than by a linear attractor towards the
-    # demonstration's mean. With the toolbox prior (M = 0, K = I) the carry toward the box and the X
-    # are one mode (both "converge to the mean"), and the X's DMP is bent by the carry's start
-    # (0-1 of 3 trials); with this prior 3 / 3 for seeds 0, 1 and 2 (bags/whiteboard/README.md).
+    # segmentation: the BP-AR-HMM defaults, the same for every task (issue 11, commit 157e0a6: M = I and the
+    # column precision K resampled from the data replaced the whiteboard's hand-set M = I, K = 100 I).
     "whiteboard": {"bags": "bags/whiteboard", "scene": "whiteboard", "configurations": DATA / "whiteboard_novel.yaml",
-                   "bridge": {"ground_truth_hz": 10.0},
-                   "segmentation": {"prior_mean": "identity", "k_precision": 100.0}},
+                   "bridge": {"ground_truth_hz": 10.0}},
     # thesis Table 5.1 (Ch. 5.4): learned, replayed and judged in-process by lfd_executive.table_assembly_eval
     "table_assembly": {"bags": "bags/table_assembly", "scene": "table_assembly",
                        "configurations": DATA / "table_assembly_novel.yaml"},
