@@ -37,7 +37,15 @@ Parameters: ``bag_dir`` (where generated bag paths go), ``rate_hz`` (10), ``smoo
 ``raw_joint_state_hz`` (0 = record every raw joint state; else at most this rate, to keep
 bags small; the demonstration is always built from every joint state received),
 ``max_sighting_age`` (s of robot time; 0 = any: an object whose latest sighting is older than
-this, e.g. from before a scene reset, counts as not seen).
+this, e.g. from before a scene reset, counts as not seen), ``joint_state_timeout`` (3 s; 0 = off).
+
+Faults: a recording is interrupted when no joint state arrives for ``joint_state_timeout`` (the
+robot driver died) or a bag write fails (a full disk): the recorder writes nothing more, keeps
+what is on disk, marks the bag ``lfd.interrupted`` (``lfd bag check`` fails it), says so at once
+on ``/lfd/recorder/status`` (std_msgs/String, JSON, latched: idle / recording / the fault), and
+``/lfd/stop_recording`` answers success=False with the reason. A required object that is missing
+is named as not detected, last seen some time ago, or detected and rejected by the bridge
+(``/fiducials/rejected``, with its reprojection error).
 """
 from __future__ import annotations
 
@@ -81,7 +89,7 @@ class DemoRecorderNode(Node):
         self.raw_joint_state_hz = float(self.declare_parameter("raw_joint_state_hz", 0.0).value)
         self.max_sighting_age = float(self.declare_parameter("max_sighting_age", 0.0).value)
         # a recording whose robot sends no joint state for this long is interrupted (the driver died)
-        self.joint_state_timeout = float(self.declare_parameter("joint_state_timeout", 2.0).value)
+        self.joint_state_timeout = float(self.declare_parameter("joint_state_timeout", 3.0).value)
         if not self.rate_hz > 0:
             raise DataError(f"parameter rate_hz must be positive, got {self.rate_hz}")
         if self.smoothing not in rec.SMOOTHING_METHODS:
@@ -145,7 +153,14 @@ class DemoRecorderNode(Node):
             s = self._session
             if s is None or s.get("fault") or s.get("stop_wall_ns") is not None or self.joint_state_timeout <= 0:
                 return
-            if time.monotonic() - s["last_js_mono"] > self.joint_state_timeout:
+            # over the limit on two ticks in a row: the joint states queued for this (one-threaded)
+            # process between the ticks have been taken, so a recorder that lagged is not mistaken
+            # for a robot that went silent
+            if time.monotonic() - s["last_js_mono"] <= self.joint_state_timeout:
+                s["silent_ticks"] = 0
+                return
+            s["silent_ticks"] = s.get("silent_ticks", 0) + 1
+            if s["silent_ticks"] >= 2:
                 self._fault(f"no /joint_states for {self.joint_state_timeout:g} s: the robot driver "
                             f"(sim_bridge_node) stopped publishing")
 

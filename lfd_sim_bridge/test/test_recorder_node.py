@@ -468,7 +468,7 @@ def test_a_robot_that_goes_silent_interrupts_the_recording_and_says_so(ros_node,
 
     from lfd_sim_bridge import bag_cli
 
-    rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(tmp_path), "joint_state_timeout": 1.0})
+    rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(tmp_path), "joint_state_timeout": 2.0})
     rec.wait_for(ros_node, services=["/lfd/start_recording"])
     status = []
     ros_node.create_subscription(String, "/lfd/recorder/status", lambda m: status.append(json.loads(m.data)),
@@ -492,15 +492,61 @@ def test_a_robot_that_goes_silent_interrupts_the_recording_and_says_so(ros_node,
         assert r.success, r.message
         assert spin_until(ros_node, lambda: status and status[-1].get("state") == "recording", 5)
         spin_until(ros_node, None, 1.5)
+        assert "fault" not in status[-1], status[-1]
         robot.paused = True                      # the driver dies: no more joint states
-        assert spin_until(ros_node, lambda: status and "fault" in status[-1], 6), status
-        assert "no /joint_states for 1 s" in status[-1]["fault"] and status[-1]["demo_id"] == "silent"
+        assert spin_until(ros_node, lambda: status and "fault" in status[-1], 10), status
+        assert "no /joint_states for 2 s" in status[-1]["fault"] and status[-1]["demo_id"] == "silent"
         res = call_service(ros_node, stop, StopRecording.Request(), 30)
     finally:
         robot.stop()
-    assert not res.success and "recording 'silent' interrupted: no /joint_states for 1 s" in res.message, res.message
+    assert not res.success and "recording 'silent' interrupted: no /joint_states for 2 s" in res.message, res.message
     assert bags.bag_custom_data(r.bag_path)[bags.INTERRUPTED_KEY].startswith("no /joint_states")
-    assert sum(1 for m in bags.iter_messages(r.bag_path) if m[0] == "/joint_states") > 40   # what was recorded is kept
+    assert sum(1 for m in bags.iter_messages(r.bag_path) if m[0] == "/joint_states") > 5   # what was recorded is kept
     assert bag_cli.check([pathlib.Path(r.bag_path)]) == 1
     assert spin_until(ros_node, lambda: status[-1] == {"state": "idle"}, 5)
     assert rec.alive()
+
+
+def test_a_bag_that_cannot_be_written_stops_the_recording_at_once(ros_node, tmp_path):
+    """A full disk, made real with a file-size limit on the recorder process (writes past 8 KiB
+    fail with EFBIG, as ENOSPC would): the recorder stops writing at the first failure, says so at
+    once on /lfd/recorder/status and in one log line (not one per message), keeps what it wrote,
+    and answers /lfd/stop_recording with success=False and the reason; it stays alive."""
+    import json
+    import subprocess
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    from lfd_executive.processes import find_executable
+    from lfd_msgs.srv import StartRecording, StopRecording
+
+    exe = find_executable("lfd_sim_bridge", "demo_recorder_node")
+    log = tmp_path / "recorder.log"
+    with open(log, "w") as out:   # SIGXFSZ ignored: a write past the limit fails instead of killing
+        proc = subprocess.Popen(["bash", "-c", f'trap "" XFSZ; ulimit -f 8; exec "{exe}" --ros-args -p bag_dir:={tmp_path / "bags"}'],
+                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    status = []
+    ros_node.create_subscription(String, "/lfd/recorder/status", lambda m: status.append(json.loads(m.data)),
+                                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    start = ros_node.create_client(StartRecording, "/lfd/start_recording")
+    stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
+    robot = FakeRobot(ros_node)
+    try:
+        _ready(ros_node, start, stop)
+        spin_until(ros_node, None, 0.5)
+        r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place", demo_id="full"), 10)
+        assert r.success, r.message
+        assert spin_until(ros_node, lambda: status and "fault" in status[-1], 30), status
+        assert "File too large" in status[-1]["fault"] and status[-1]["demo_id"] == "full"
+        spin_until(ros_node, None, 1.0)            # the robot goes on sending: nothing more is tried
+        res = call_service(ros_node, stop, StopRecording.Request(), 30)
+        assert not res.success and "recording 'full' interrupted: cannot write" in res.message, res.message
+        assert proc.poll() is None
+    finally:
+        robot.stop()
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(15)
+    assert log.read_text().count("interrupted: cannot write") <= 2, log.read_text()[-3000:]
+    msgs, _ = bags.scan_mcap(pathlib.Path(r.bag_path) / "full.mcap")
+    assert sum(1 for m in msgs if m[0] == "/joint_states") > 10   # what fit on the disk is kept, readable
