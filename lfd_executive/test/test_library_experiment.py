@@ -68,7 +68,7 @@ def test_the_librarys_own_demonstration_is_recognised_skill_by_skill(tmp_path):
 
 
 @pytest.mark.xfail(strict=True, reason="issue 11: with today's BP-AR-HMM the library's skills are not recognised in "
-                                       "another configuration (pp_02: 2-27 % of the steps, new categories born); "
+                                       "another configuration (pp_02: 2-29 % of the steps, new categories born); "
                                        "strict: passes -> remove this marker")
 def test_a_new_demonstration_in_another_configuration_is_recognised_skill_by_skill():
     demo, pre = _pre_segmented("pp_01")
