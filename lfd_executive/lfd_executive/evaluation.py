@@ -228,9 +228,13 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print("\n".join(format_scores(scores)))
     if args.json:
-        tmp = pathlib.Path(args.json).with_name(pathlib.Path(args.json).name + ".tmp")
-        tmp.write_text(json.dumps(scores, indent=1))
-        os.replace(tmp, args.json)
+        from lfd_data.atomic import write_json
+
+        try:
+            write_json(args.json, scores, indent=1)   # atomic (lfd_data.atomic)
+        except DataError as exc:
+            print(f"lfd score: {exc}", file=sys.stderr)
+            return 2
     return 0
 
 

@@ -31,7 +31,6 @@ A step's *skill* is its name without a trailing ``_<number>`` (the teacher's ``r
 """
 from __future__ import annotations
 
-import os
 import pathlib
 import re
 from dataclasses import dataclass, field
@@ -136,17 +135,12 @@ def save_phases(bag_dir, phases: TeacherPhases) -> pathlib.Path:
     """Write ``teacher_phases.yaml`` into the bag folder (atomically: a temporary file renamed)."""
     import yaml
 
+    from lfd_data.atomic import write_text
+
     path = phases_path(bag_dir)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     header = ("# The scripted teacher's steps in this demonstration (seconds from its first step), for scoring\n"
               "# a segmentation only (lfd_data.phases); learning never reads this file.\n")
-    with open(tmp, "w") as f:
-        f.write(header)
-        yaml.safe_dump(phases.to_dict(), f, sort_keys=False, default_flow_style=None, width=120)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    return path
+    return write_text(path, header + yaml.safe_dump(phases.to_dict(), sort_keys=False, default_flow_style=None, width=120))
 
 
 def load_phases(bag_dir) -> TeacherPhases | None:

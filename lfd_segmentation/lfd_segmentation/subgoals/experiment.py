@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 
@@ -235,16 +234,9 @@ def summarize(cfg: ExperimentConfig, results: list[RepeatResult]) -> dict:
 
 
 def _atomic_write(path: str, data: bytes) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from lfd_data.atomic import write_bytes
+
+    write_bytes(path, data)   # the one home of atomic writes (temp file, fsync, rename)
 
 
 def _save_fig(fig, path: str) -> None:
