@@ -59,6 +59,13 @@ def test_lfd_demo_learns_from_the_bags_and_succeeds_in_5_novel_configurations(de
     assert proc.returncode == 0
     md = (out / "report.md").read_text()
     assert "5 / 5 trials succeeded" in md and "| 5 |" in md
+    # the segmentation scored against the thesis (issue 11): sharing, Hamming to the teacher's phases,
+    # and how each replayed primitive's frame was decided
+    scores = report["segmentation_scores"]
+    assert 0.0 <= scores["shared_fraction"] <= 1.0 and 0.0 <= scores["hamming_to_teacher"] <= 1.0
+    assert [d["demo_id"] for d in scores["per_demo"]] == ["pp_01", "pp_02", "pp_03", "pp_04", "pp_05"]
+    assert all(p["frame_decided_by"] in ("cluster", "tie", "none") for t in report["trials"] for p in t["primitives"])
+    assert "Hamming distance to the teacher's phases" in md and "from a tie-break" in md
     for fig in ("segmentation.png", "fsa_basic.png", "fsa.png"):
         assert (out / "model" / fig).stat().st_size > 10_000, fig
     assert f"report: {out / 'report.md'}" in proc.stdout
