@@ -170,10 +170,13 @@ def test_a_model_folder_is_swapped_in_only_when_complete(work, monkeypatch):
     from lfd_data import atomic
 
     old = snapshot(work / "model")
-    with pytest.raises(DataError, match="disk full"):
+    with pytest.raises(DataError, match=r"disk full \(the old one is unchanged\)"):
         with atomic.directory_aside(work / "model") as staged:
             (staged / "model.json").write_text("new")
             raise DataError("disk full")
+    with pytest.raises(DataError, match=r"cannot write .*model: No space left on device \(the old one is unchanged\)"):
+        with atomic.directory_aside(work / "model") as staged:
+            raise OSError(28, "No space left on device")
     assert snapshot(work / "model") == old
     assert [p.name for p in work.iterdir() if p.name.startswith(".")] == []
     with atomic.directory_aside(work / "model") as staged:

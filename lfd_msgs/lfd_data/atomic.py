@@ -160,9 +160,15 @@ def directory_aside(path: PathLike) -> Iterator[pathlib.Path]:
     On an exception the staging folder is deleted and ``path`` is untouched.
     """
     staged = staging_directory(path)
+    target = pathlib.Path(path)
     try:
         yield staged
         replace_directory(staged, path)
+    except (OSError, DataError) as exc:   # e.g. a full disk half-way: say what is kept
+        shutil.rmtree(staged, ignore_errors=True)
+        why = _why(exc) if isinstance(exc, OSError) else str(exc).replace(str(staged), str(target))
+        kept = " (the old one is unchanged)" if target.exists() and "unchanged" not in why else ""
+        raise DataError(f"cannot write {target}: {why}{kept}" if isinstance(exc, OSError) else f"{why}{kept}") from exc
     except BaseException:
         shutil.rmtree(staged, ignore_errors=True)
         raise
