@@ -19,23 +19,25 @@ executive node runs over DDS):
    executed by the arm of its exemplar's segment; the other arm holds its joint targets (and its
    grasp constraint) while it does (Pr2Sim keeps an idle arm's last targets); the classifiers see
    both arms, both grippers and all objects (Observation.feature_vector, Ch. 5.3.2).
-4. Judge: :func:`lfd_sim_bridge.table_assembly.judge` (leg screwed in at least 2.5 turns and
+4. FSA-IC's corrections: the correction bags, or live (:func:`live_corrections`: replay,
+   interrupt at the contingency, the teacher's correction from there, relearn from scratch).
+5. Judge: :func:`lfd_sim_bridge.table_assembly.judge` (leg screwed in at least 2.5 turns and
    standing freely after release; else its failure reason).
 
 Assists (thesis Ch. 5.4.2: "the operator ... moving an object or the end effector by at most 5 cm
-to make up for small perceptual or generalization errors"): :class:`SimulatedOperator`. After a
-primitive ends, the operator looks at the one thing the primitive needed to bring about, from
-ground truth, and only there:
+to make up for small perceptual or generalization errors"): :class:`SimulatedOperator`. The
+operator watches every primitive and acts, from ground truth, only where a primitive is about to
+end or has ended beside what it needed to bring about:
 
-* a grasp primitive (the gripper closed on nothing while the leg lies within 5 cm of the pads):
-  the operator moves the leg so that its nearest grasp point is between the pads (a move of at
-  most 5 cm, counted), and the gripper is closed again by the robot (the primitive's own last
-  command, re-sent); the leg must really be grasped by the grasp check, or the trial goes on
-  without it;
-* an insertion primitive (the leg in the hand, upright within 10 deg, the screw tip within 5 cm of
-  the hole's mouth but not engaged): the operator moves the tabletop by the tip's lateral offset
-  (at most 5 cm, counted), so that the screw is over the hole; engagement is then decided by the
-  screw joint as always.
+* a grasp (at the plan's first sample that closes the gripper, before it closes): if the pads are
+  within the grasp check's 15 deg of the leg's faces but its axis lies 8 mm - 5 cm off the pads'
+  middle in the closing direction (or the pads are past its end), the operator slides the lying
+  leg (in the table's plane) under the pads, a move of at most 5 cm, counted; the gripper then
+  closes as planned and the grasp check decides as always;
+* an insertion (after a primitive, the leg in the hand, upright within 10 deg, the screw tip on
+  the board (at most 2 cm above the hole's mouth) 3 mm - 5 cm off the hole's axis, not engaged): the
+  operator slides the tabletop by the tip's lateral offset (at most 5 cm, counted), so that the
+  hole is under the tip; the screw joint decides engagement as always.
 
 Nothing else: the operator never turns the leg, never closes a gripper, never moves anything
 further than 5 cm, and at most ``max_assists`` times per trial. A trial is judged exactly as
