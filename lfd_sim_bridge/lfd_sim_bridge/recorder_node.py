@@ -39,8 +39,10 @@ bags small; the demonstration is always built from every joint state received),
 ``max_sighting_age`` (s of robot time; 0 = any: an object whose latest sighting is older than
 this, e.g. from before a scene reset, counts as not seen), ``joint_state_timeout`` (3 s; 0 = off).
 
-Faults: a recording is interrupted when no joint state arrives for ``joint_state_timeout`` (the
-robot driver died) or a bag write fails (a full disk): the recorder writes nothing more, keeps
+Faults: a recording is interrupted when no joint state arrives for ``joint_state_timeout`` and no
+publisher of ``/joint_states`` is left in the graph (the robot driver died), or for ``HUNG_FACTOR``
+times as long with the publisher still there (a hung driver; a simulator that pauses while it
+plans is not one), or when a bag write fails (a full disk): the recorder writes nothing more, keeps
 what is on disk, marks the bag ``lfd.interrupted`` (``lfd bag check`` fails it), says so at once
 on ``/lfd/recorder/status`` (std_msgs/String, JSON, latched: idle / recording / the fault), and
 ``/lfd/stop_recording`` answers success=False with the reason. A required object that is missing
@@ -75,6 +77,7 @@ from lfd_sim_bridge import recording as rec
 
 
 STATUS_TOPIC = "/lfd/recorder/status"   # std_msgs/String, JSON: {"state": "idle"|"recording", "demo_id", "bag_path", "fault"}
+HUNG_FACTOR = 10.0   # joint states silent this many joint_state_timeouts with their publisher still there: hung
 DRAIN_IDLE_S = 3.0   # stop: give up draining when no joint state sent before the call arrived for this long
 FIDUCIAL_DRAIN_IDLE_S = 1.0   # the same for /fiducials (5-10 Hz; a robot may send none when it sees nothing)
 
@@ -156,13 +159,19 @@ class DemoRecorderNode(Node):
             # over the limit on two ticks in a row: the joint states queued for this (one-threaded)
             # process between the ticks have been taken, so a recorder that lagged is not mistaken
             # for a robot that went silent
-            if time.monotonic() - s["last_js_mono"] <= self.joint_state_timeout:
+            # A simulator may pause its joint states while it plans (sim time stands still): silence
+            # alone counts only when it lasts HUNG_FACTOR x the timeout; with no publisher of
+            # /joint_states left in the graph (the driver's process is gone) the timeout suffices.
+            silent = time.monotonic() - s["last_js_mono"]
+            gone = silent > self.joint_state_timeout and self.count_publishers("/joint_states") == 0
+            if not (gone or silent > HUNG_FACTOR * self.joint_state_timeout):
                 s["silent_ticks"] = 0
                 return
             s["silent_ticks"] = s.get("silent_ticks", 0) + 1
             if s["silent_ticks"] >= 2:
-                self._fault(f"no /joint_states for {self.joint_state_timeout:g} s: the robot driver "
-                            f"(sim_bridge_node) stopped publishing")
+                self._fault(f"no /joint_states for {silent:.0f} s and no publisher of them left: the robot driver "
+                            f"(sim_bridge_node) is gone" if gone else
+                            f"no /joint_states for {silent:.0f} s: the robot driver (sim_bridge_node) stopped publishing")
 
     # -- raw topics -------------------------------------------------------------------------
     def _bag_write(self, topic: str, msg, t_ns: int) -> int:

@@ -493,13 +493,15 @@ def test_a_robot_that_goes_silent_interrupts_the_recording_and_says_so(ros_node,
         assert spin_until(ros_node, lambda: status and status[-1].get("state") == "recording", 5)
         spin_until(ros_node, None, 1.5)
         assert "fault" not in status[-1], status[-1]
-        robot.paused = True                      # the driver dies: no more joint states
-        assert spin_until(ros_node, lambda: status and "fault" in status[-1], 10), status
-        assert "no /joint_states for 2 s" in status[-1]["fault"] and status[-1]["demo_id"] == "silent"
+        robot.paused = True                      # the driver dies: no more joint states, and its publisher goes
+        spin_until(ros_node, None, 0.2)
+        ros_node.destroy_publisher(robot.js_pub)
+        assert spin_until(ros_node, lambda: status and "fault" in status[-1], 15), status
+        assert "and no publisher of them left: the robot driver" in status[-1]["fault"] and status[-1]["demo_id"] == "silent"
         res = call_service(ros_node, stop, StopRecording.Request(), 30)
     finally:
         robot.stop()
-    assert not res.success and "recording 'silent' interrupted: no /joint_states for 2 s" in res.message, res.message
+    assert not res.success and "recording 'silent' interrupted: no /joint_states for" in res.message, res.message
     assert bags.bag_custom_data(r.bag_path)[bags.INTERRUPTED_KEY].startswith("no /joint_states")
     assert sum(1 for m in bags.iter_messages(r.bag_path) if m[0] == "/joint_states") > 5   # what was recorded is kept
     assert bag_cli.check([pathlib.Path(r.bag_path)]) == 1
