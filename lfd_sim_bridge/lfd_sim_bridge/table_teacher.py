@@ -451,9 +451,12 @@ def _switch_arms(ctx, a, b) -> Iterator[ArmMotion]:
     yield ctx.motion(a, pl, "letting go of the leg")
     yield ctx.transfer(a, back, "switch_arms", mean_speed=0.10, min_time=0.8)
     yield ctx.transfer(a, _with_z(back, rng.uniform(0.10, 0.13)), "switch_arms", mean_speed=0.12, min_time=0.8)
-    yield ctx.transfer(a, _with_z(hold, 0.08), "hold_tabletop", mean_speed=0.20, min_time=1.4)
+    # the hand closes well away from the leg (closing beside it would grasp it)
     pl = ctx.planner(a)
     pl.grip(0.0, "hold_tabletop")
+    yield ctx.motion(a, pl, "closing the hand")
+    yield ctx.transfer(a, _with_z(hold, 0.08), "hold_tabletop", mean_speed=0.20, min_time=1.4)
+    pl = ctx.planner(a)
     pl.move(hold, "hold_tabletop", mean_speed=0.06, min_time=0.8)
     yield ctx.motion(a, pl, "holding the tabletop")
 
