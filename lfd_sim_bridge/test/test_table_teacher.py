@@ -1,7 +1,8 @@
 """The table assembly with the arms (thesis Ch. 5.4.1): the nominal grasp misses at the edges of
-the trial groups for the right reasons, the two-arm teacher screws the leg in, and both
-corrections recover from the contingencies they were taught for. (The teacher runs at 1.6x speed
-here to keep the suite short; the shipped bags and benchmarks/table_assembly.py use 1x.)"""
+the trial groups for the right reasons, and from both contingencies the correction recovers and
+the two-arm teacher completes the task (screwed in until tight, judged from ground truth). (The
+teacher runs at 1.6x speed here to keep the suite short; the shipped bags and
+benchmarks/table_assembly.py use 1x.)"""
 import numpy as np
 import pytest
 
@@ -40,45 +41,39 @@ def test_nominal_grasp_misses_beyond_the_difficult_angle(yaw_deg, holds):
             assert sim.gripper_opening(0) < 0.01   # the hand closed on nothing
 
 
-@pytest.mark.parametrize("x, holds", [(0.77, True), (0.84, False)])
-def test_nominal_grasp_of_a_far_leg_stops_short(x, holds):
-    """A straight leg centred at world x 0.77 m is grasped (the straight group ends at 0.62); at
-    0.84 m (the far-away group spans 0.83-0.86) the arm ends fully extended short of it and closes
-    on nothing."""
-    with _sim(x, LEG0[1], 0.0) as sim:
-        lifted = _nominal(sim)
-        assert lifted == holds
-        if not holds:
-            gap = sim.world_object_poses()[ta.LEG_ID][0] - sim.to_world(sim.ee_pose(0))[0]
-            assert gap > 0.02 and sim.last_grasp_miss[0] == ""     # short of it, never touched it
+def test_nominal_grasp_reaches_a_straight_leg_at_077():
+    """A straight leg centred at world x 0.77 m is still grasped at its centre (the straight group
+    ends at 0.62 m; the far-away group, where it stops short, starts at 0.83: see below)."""
+    with _sim(0.77, LEG0[1], 0.0) as sim:
+        assert _nominal(sim)
 
 
-def test_teacher_screws_the_leg_in_from_a_demonstration_configuration():
+@pytest.mark.parametrize("config", [8, 9])     # difficult angle, far away (configurations 9, 10)
+def test_corrections_recover_from_the_contingencies_and_the_task_is_completed(config):
+    """The nominal grasp misses (at the difficult angle: the pads on the leg's edges; far away: the
+    arm fully extended short of the leg, closing on nothing); the correction from that state
+    re-grasps (pulling the far leg closer first), and the two-arm task is completed: left arm picks
+    up and inserts, right arm takes the top of the leg and screws it in until tight, judged from
+    ground truth. (The 8 demonstration configurations are judged the same way by the bridge when
+    the bags are recorded: lfd record fails on a failed demonstration.)"""
     _, configs = load_configurations(ta_configurations())
-    with Pr2Sim(SCENE.with_object_poses(configs[0])) as sim:
-        motions = run_in_sim(sim, table_assembly_motions(sim, 31, speed=SPEED))
-        v = ta.judge(sim)
-        assert v.success, (v, sim.table_assembly.screw.state.events)
-        arms = [m.arm for m in motions]
-        steps = [s[0] for m in motions for s in m.steps]
-        assert arms[0] == 0 and 1 in arms                      # picked up with the left, screwed with the right
-        for s in ("grasp_leg", "insert", "switch_arms", "hold_tabletop", "screw", "release"):
-            assert s in steps
-        assert all(m.arm == 1 for m in motions if m.steps[0][0] == "screw")
-        assert sim.table_assembly.screw.state.tight
-
-
-@pytest.mark.parametrize("group_config", [8, 9])     # difficult angle, far away (configurations 9, 10)
-def test_corrections_recover_from_the_missed_grasp(group_config):
-    _, configs = load_configurations(ta_configurations())
-    with Pr2Sim(SCENE.with_object_poses(configs[group_config])) as sim:
+    with Pr2Sim(SCENE.with_object_poses(configs[config])) as sim:
         assert not _nominal(sim, seed=5)                       # the contingency happens
         assert ta.judge(sim).reason.startswith("missed grasp")
+        if config == 8:
+            assert "edges" in sim.last_grasp_miss[0]
+        else:
+            gap = sim.world_object_poses()[ta.LEG_ID][0] - sim.to_world(sim.ee_pose(0))[0]
+            assert gap > 0.02 and sim.last_grasp_miss[0] == ""     # short of it, never touched it
         motions = run_in_sim(sim, table_assembly_motions(sim, 7, from_current_state=True, speed=SPEED))
         steps = [s[0] for m in motions for s in m.steps]
-        assert steps[0] == "regrasp" and ("pull_closer" in steps) == (group_config == 9)
+        assert steps[0] == "regrasp" and ("pull_closer" in steps) == (config == 9)
+        for s in ("insert", "switch_arms", "hold_tabletop", "screw", "release"):
+            assert s in steps
+        assert motions[0].arm == 0 and all(m.arm == 1 for m in motions if m.steps[0][0] == "screw")
         v = ta.judge(sim)
         assert v.success, (v, sim.table_assembly.screw.state.events)
+        assert sim.table_assembly.screw.state.tight
 
 
 def test_teacher_refuses_what_it_cannot_do():
