@@ -1,9 +1,9 @@
 """``lfd subgoals --out DIR``: the Light-Chain portable subgoal discovery experiment (thesis Ch. 3).
 
 Writes DIR/fig3_2_igmm_clusters.png, fig3_3a_agents.png, fig3_3b_em_k.png, table.md,
-results.json and steps.npz. ``--scale default`` (about 20-25 minutes on 2 cores) or
-``--scale thesis`` (1,000 novel tasks x 10 episodes x 10 repeats, IGMM 10,000 + 10,000 sweeps:
-overnight); every setting can be overridden.
+results.json and steps.npz. ``--scale default`` (100 novel tasks x 10 episodes x 5 repeats, IGMM
+1,000 + 1,000 sweeps; 40 min measured on 2 shared cores at load 10-23) or ``--scale thesis``
+(1,000 x 10 x 10, IGMM 10,000 + 10,000: hours, overnight); every setting can be overridden.
 """
 from __future__ import annotations
 

@@ -71,7 +71,9 @@ class ExperimentConfig:
 
 
 THESIS_SCALE = ExperimentConfig()
-# Finishes in well under 30 minutes on this 2-core machine (measured: see the package README).
+# The default scale: 100 novel tasks (thesis 1,000), 5 repeats (10), IGMM 1,000 + 1,000 sweeps
+# (10,000 + 10,000). Measured: 40 min with seed 0 on the 2-core machine at load 10-23 (shared);
+# its cost is mostly the clustering (IGMM and 5 E-M fits) and the 7 gestation periods per repeat.
 DEFAULT_SCALE = dataclasses.replace(THESIS_SCALE, novel_tasks=100, repeats=5, igmm_burn_in=1000, igmm_samples=1000)
 
 
