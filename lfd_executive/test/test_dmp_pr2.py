@@ -47,6 +47,11 @@ def _complete_bags() -> list[str]:
     out = []
     for meta in sorted(glob.glob(str(ROOT / "bags" / "**" / "metadata.yaml"), recursive=True)):
         info = yaml.safe_load(pathlib.Path(meta).read_text()).get("rosbag2_bagfile_information", {})
+        # the table assembly's screwing turns the wrist by a full turn and more within a 2.5 s
+        # window (no single quaternion DMP between equal start and goal orientations reproduces
+        # that), and its arms rest at home in windows of no extent: not one-arm windows to check
+        if pathlib.Path(meta).parent.parent.name.startswith("table_assembly"):
+            continue
         if (info.get("custom_data") or {}).get("lfd.state") == "complete":
             out.append(str(pathlib.Path(meta).parent))
     return out

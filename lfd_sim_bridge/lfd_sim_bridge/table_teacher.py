@@ -523,9 +523,12 @@ def table_assembly_motions(sim, rng, variant: str = "", speed: float = 1.0, from
         raise TeacherError("table_assembly: carrying on once the screw is in the hole is not scripted")
     yield from _pick_up(ctx, arm_a, variant == "nominal_grasp", from_current_state)
     if variant == "nominal_grasp":
-        pl = ctx.planner(arm_a)
-        pl.move(_with_z(ctx.tool(arm_a), ctx.rng.uniform(0.08, 0.12)), "lift_leg", mean_speed=0.12, min_time=0.9)
-        yield ctx.motion(arm_a, pl, "lifting")
+        tool = ctx.tool(arm_a)
+        lift = _with_z(tool, ctx.rng.uniform(0.08, 0.12))
+        if not ctx.reachable(arm_a, lift):      # fully extended: up and back towards the shoulder
+            sh = np.array([0.0, SHOULDER_Y if arm_a == 0 else -SHOULDER_Y])
+            lift[:2] += 0.06 * (sh - tool[:2]) / np.linalg.norm(sh - tool[:2])
+        yield ctx.transfer(arm_a, lift, "lift_leg", mean_speed=0.12, min_time=0.9)
         return
     yield from _insert(ctx, arm_a)
     yield from _switch_arms(ctx, arm_a, arm_b)
