@@ -38,6 +38,11 @@ fi
 
 # --- 2. virtual environment with pinned dependencies -------------------------------------
 REQ_HASH="$(hash_of requirements.lock)"
+# A set-up interrupted while `python -m venv` ran leaves a .venv without pip: start it anew.
+if [ -x "$PY" ] && [ ! -f "$STAMP_DIR/requirements" ] && ! "$PY" -m pip --version >/dev/null 2>&1; then
+  step "remove the unfinished .venv of an interrupted set-up"
+  rm -rf "$VENV"
+fi
 if [ ! -x "$PY" ] || [ "$(cat "$STAMP_DIR/requirements" 2>/dev/null)" != "$REQ_HASH" ]; then
   step "create .venv and install pinned dependencies from requirements.lock (about a minute)"
   [ -x "$PY" ] || "$BASE_PY" -m venv "$VENV"

@@ -200,6 +200,32 @@ def _sample_alpha(alpha, k, n, a, b):
 
 
 @njit(cache=True)
+def _assign(x, K, active, n, alpha, P, mun, L, const, nudf, z, logp):
+    """Draw a point's cluster from its collapsed Gibbs conditional (Rasmussen 2000; Neal 2000, Algorithm 3:
+    n_k x Student-t predictive for an occupied cluster, alpha x prior predictive for a new one).
+    Returns the slot of the chosen occupied cluster, or -1 for a new one."""
+    for j in range(K):
+        t = active[j]
+        logp[j] = math.log(n[t]) + _logt(x, t, mun, L, const, nudf, z)
+    logp[K] = math.log(alpha) + _logt(x, P, mun, L, const, nudf, z)
+    m = logp[0]
+    for j in range(1, K + 1):
+        if logp[j] > m:
+            m = logp[j]
+    tot = 0.0
+    for j in range(K + 1):
+        logp[j] = math.exp(logp[j] - m)
+        tot += logp[j]
+    u = np.random.random() * tot
+    j = 0
+    acc = logp[0]
+    while acc < u and j < K:
+        j += 1
+        acc += logp[j]
+    return -1 if j == K else active[j]
+
+
+@njit(cache=True)
 def _gibbs(X, labels, alpha, mu0, kappa0, nu0, psi0, a_alpha, b_alpha, n_burn, n_keep,
            fixed_alpha, sequential_init, seed, best_labels, k_trace, alpha_trace, lj_trace):
     """Collapsed Gibbs sweeps; returns (best log joint, alpha of the best sample, final alpha).
@@ -247,33 +273,13 @@ def _gibbs(X, labels, alpha, mu0, kappa0, nu0, psi0, a_alpha, b_alpha, n_burn, n
         for ii in range(N):
             i = order[ii]
             x = X[i]
-            tot = -np.inf
-            for j in range(K):
-                s = active[j]
-                logp[j] = math.log(n[s]) + _logt(x, s, mun, L, const, nudf, z)
-            logp[K] = math.log(alpha) + _logt(x, P, mun, L, const, nudf, z)
-            m = logp[0]
-            for j in range(1, K + 1):
-                if logp[j] > m:
-                    m = logp[j]
-            tot = 0.0
-            for j in range(K + 1):
-                logp[j] = math.exp(logp[j] - m)
-                tot += logp[j]
-            u = np.random.random() * tot
-            j = 0
-            acc = logp[0]
-            while acc < u and j < K:
-                j += 1
-                acc += logp[j]
-            if j == K:
+            s = _assign(x, K, active, n, alpha, P, mun, L, const, nudf, z, logp)
+            if s < 0:  # a new cluster: take a free slot
                 nfree -= 1
                 s = free[nfree]
                 active[K] = s
                 where[s] = K
                 K += 1
-            else:
-                s = active[j]
             lab[i] = s
             n[s] += 1.0
             for a in range(d):
@@ -337,32 +343,13 @@ def _gibbs(X, labels, alpha, mu0, kappa0, nu0, psi0, a_alpha, b_alpha, n_burn, n
                 nfree += 1
             else:
                 _update_cache(s, n, sx, sxx, mu0, kappa0, nu0, psi0, mun, L, const, nudf, work)
-            for j in range(K):
-                t = active[j]
-                logp[j] = math.log(n[t]) + _logt(x, t, mun, L, const, nudf, z)
-            logp[K] = math.log(alpha) + _logt(x, P, mun, L, const, nudf, z)
-            m = logp[0]
-            for j in range(1, K + 1):
-                if logp[j] > m:
-                    m = logp[j]
-            tot = 0.0
-            for j in range(K + 1):
-                logp[j] = math.exp(logp[j] - m)
-                tot += logp[j]
-            u = np.random.random() * tot
-            j = 0
-            acc = logp[0]
-            while acc < u and j < K:
-                j += 1
-                acc += logp[j]
-            if j == K:
+            t = _assign(x, K, active, n, alpha, P, mun, L, const, nudf, z, logp)
+            if t < 0:  # a new cluster: take a free slot
                 nfree -= 1
                 t = free[nfree]
                 active[K] = t
                 where[t] = K
                 K += 1
-            else:
-                t = active[j]
             lab[i] = t
             n[t] += 1.0
             for a in range(d):
