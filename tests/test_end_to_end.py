@@ -123,9 +123,12 @@ def _reset(node, config: dict) -> None:
 
 
 def _judge(node, scene):
-    from lfd_executive.demo import GroundTruth, judge_pick_and_place
+    """The trial judged as ``lfd demo`` judges it: the bridge's ground truth (torso frame) in the world."""
+    from lfd_executive.demo import GroundTruth, ground_truth_in_world, judge_pick_and_place
+    from lfd_sim_bridge.kinematics import Pr2Kinematics
 
-    return judge_pick_and_place(scene, GroundTruth(node).fresh(node, settle=1.0))
+    poses = GroundTruth(node).fresh(node, settle=1.0)
+    return judge_pick_and_place(scene, ground_truth_in_world(scene, Pr2Kinematics(), poses))
 
 
 def _arm_travel(node, duration: float = 1.0) -> float:
