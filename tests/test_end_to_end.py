@@ -302,7 +302,8 @@ def test_user_configurations_report_unreachable_ones_as_such(demo_run, tmp_path)
 
 def test_lfd_demo_whiteboard_draws_the_x_in_the_three_novel_configurations(tmp_path):
     """`lfd demo --task whiteboard` (thesis Ch. 4.5.3): learned from the shipped whiteboard bags with
-    the BP-AR-HMM defaults, the same as pick-and-place's (no per-task prior: issue 11), and
+    the task's MNIW setting on top of the defaults (K = 100 I fixed, nu = d + 2: the shared defaults
+    alone give 0 / 3, issue 11), passed to learning_node as ROS parameters, and
     replayed with Algorithm 4 in 3 novel configurations: an X in the "robot" box and no mark in the
     others, judged from the simulator's ground truth of the pen."""
     proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--task", "whiteboard", "--out", str(tmp_path)],
@@ -310,7 +311,7 @@ def test_lfd_demo_whiteboard_draws_the_x_in_the_three_novel_configurations(tmp_p
     print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["task"] == "whiteboard" and report["trials_total"] == 3
-    assert report["segmentation_settings"] == {}
+    assert report["segmentation_settings"] == {"k_precision": 100.0, "resample_k_precision": False, "nu_offset": 2.0}
     failed = [(t["configuration"], t["detail"]) for t in report["trials"] if not t["success"]]
     assert report["successes"] == 3, failed
     for t in report["trials"]:

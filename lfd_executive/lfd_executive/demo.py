@@ -47,10 +47,15 @@ TASKS = {
     # ground_truth_hz 10 (default: the fiducial rate, 5 Hz): the trials are judged on /fiducials/ground_truth,
     # and a pen stroke of the X (about 1 s on the board) then has about 10 samples instead of 5.
     # The fiducials the robot sees (ArUco detection on rendered images) stay at their 5 Hz.
-    # segmentation: the BP-AR-HMM defaults, the same for every task (issue 11, commit 157e0a6: M = I and the
-    # column precision K resampled from the data replaced the whiteboard's hand-set M = I, K = 100 I).
+    # segmentation: still the MNIW prior adjusted for these simulated demonstrations (thesis Ch. 4.5), on top
+    # of the defaults (which already centre A on the identity): column precision fixed at 100 and
+    # nu = d + 2. With the shared defaults alone (K's scale resampled, nu = d + 6) the categories are
+    # shared (0.96) but the X's strokes are not kept apart from the carry: 0 / 3 trials (seed 0,
+    # measured at c95686b); with this setting 3 / 3. Issue 11 asks for one setting for every
+    # task: not reached yet for the whiteboard.
     "whiteboard": {"bags": "bags/whiteboard", "scene": "whiteboard", "configurations": DATA / "whiteboard_novel.yaml",
-                   "bridge": {"ground_truth_hz": 10.0}},
+                   "bridge": {"ground_truth_hz": 10.0},
+                   "segmentation": {"k_precision": 100.0, "resample_k_precision": False, "nu_offset": 2.0}},
     # thesis Table 5.1 (Ch. 5.4): learned, replayed and judged in-process by lfd_executive.table_assembly_eval
     "table_assembly": {"bags": "bags/table_assembly", "scene": "table_assembly",
                        "configurations": DATA / "table_assembly_novel.yaml"},
