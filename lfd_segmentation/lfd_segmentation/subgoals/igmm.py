@@ -200,6 +200,16 @@ def _sample_alpha(alpha, k, n, a, b):
 
 
 @njit(cache=True)
+def _add_point(x, s, sign, n, sx, sxx):
+    """Add (sign = 1) or remove (sign = -1) point x to / from cluster slot s's sufficient statistics."""
+    n[s] += sign
+    for a in range(x.shape[0]):
+        sx[s, a] += sign * x[a]
+        for b in range(x.shape[0]):
+            sxx[s, a, b] += sign * x[a] * x[b]
+
+
+@njit(cache=True)
 def _assign(x, K, active, n, alpha, P, mun, L, const, nudf, z, logp):
     """Draw a point's cluster from its collapsed Gibbs conditional (Rasmussen 2000; Neal 2000, Algorithm 3:
     n_k x Student-t predictive for an occupied cluster, alpha x prior predictive for a new one).
@@ -281,11 +291,7 @@ def _gibbs(X, labels, alpha, mu0, kappa0, nu0, psi0, a_alpha, b_alpha, n_burn, n
                 where[s] = K
                 K += 1
             lab[i] = s
-            n[s] += 1.0
-            for a in range(d):
-                sx[s, a] += x[a]
-                for b in range(d):
-                    sxx[s, a, b] += x[a] * x[b]
+            _add_point(x, s, 1.0, n, sx, sxx)
             _update_cache(s, n, sx, sxx, mu0, kappa0, nu0, psi0, mun, L, const, nudf, work)
     else:
         # map the given labels onto slots
@@ -323,11 +329,7 @@ def _gibbs(X, labels, alpha, mu0, kappa0, nu0, psi0, a_alpha, b_alpha, n_burn, n
         for i in range(N):
             x = X[i]
             s = lab[i]
-            n[s] -= 1.0
-            for a in range(d):
-                sx[s, a] -= x[a]
-                for b in range(d):
-                    sxx[s, a, b] -= x[a] * x[b]
+            _add_point(x, s, -1.0, n, sx, sxx)
             if n[s] < 0.5:
                 # free the slot
                 j = where[s]
@@ -351,11 +353,7 @@ def _gibbs(X, labels, alpha, mu0, kappa0, nu0, psi0, a_alpha, b_alpha, n_burn, n
                 where[t] = K
                 K += 1
             lab[i] = t
-            n[t] += 1.0
-            for a in range(d):
-                sx[t, a] += x[a]
-                for b in range(d):
-                    sxx[t, a, b] += x[a] * x[b]
+            _add_point(x, t, 1.0, n, sx, sxx)
             _update_cache(t, n, sx, sxx, mu0, kappa0, nu0, psi0, mun, L, const, nudf, work)
         if not fixed_alpha:
             alpha = _sample_alpha(alpha, K, N, a_alpha, b_alpha)
