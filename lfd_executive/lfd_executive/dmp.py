@@ -60,6 +60,29 @@ frequency ``(N - 1) / (3 T)`` is then about 2 Hz, under the 10 Hz recording's 5 
 Measured on a 8.8 s whiteboard exemplar (a transfer, then an X of 1 s strokes): 30 bases left 2.4
 mm of error in the strokes' height, 53 bases 1.0 mm.
 
+Multi-turn rotations (the twist chart). The goal chart above holds a rotation of less than a
+full turn, and a plan takes the shortest way to a new goal (``|e(q0)| <= pi``): a demonstration
+that turns the wrist by more than half a turn in one segment (screwing a leg in with the grasp
+held, thesis Ch. 5.4.1: "the continuous twisting required to screw a piece in") would be replayed
+turning the short way, or not at all. Such a demonstration (its summed body-frame rotation
+``sum_k 2 log(conj(q_{k-1}) q_k)`` longer than pi) is learned in a chart relative to its start
+instead: with the twist axis ``a`` (that sum's direction, in the start's body frame), the
+relative rotation ``r(t) = conj(q0) q(t)`` is split into swing and twist, ``r = s * exp(phi a / 2)``
+with the swing's axis perpendicular to ``a`` (the swing-twist decomposition), the twist angle
+``phi(t)`` unwrapped continuously along time (so it may exceed pi: four turns are
+``phi = 8 pi``) and the swing log-mapped, ``sigma = 2 log(s)`` (``|sigma| < pi``, small for a turn
+about a steady axis). The chart coordinate ``c = sigma + phi a`` (in R^3, 0 at the start) then
+follows eqs. 4.1-4.4 as a position does. Unlike the rotation vector alone, unwrapped, whose
+direction is undetermined at every full turn, this chart is regular at every twist angle. At
+planning, the new goal's twist angle is taken from the coordinate frame's goal orientation and
+the number of turns from the demonstration: of the angles ``phi' + 2 pi k`` that give the goal's
+twist relative to the new start, the one nearest the demonstrated twist. A demonstration whose
+rotation is shorter than pi keeps the goal chart and is unchanged. Orientation DMPs with a
+quaternion error and their goal charts: Ude, Nemec, Petric, Morimoto 2014 (ICRA, "Orientation
+in Cartesian space dynamic movement primitives"); Pastor, Righetti, Kalakrishnan, Schaal 2011
+(Humanoids, "Online movement adaptation based on previous sensor experiences"); the chart
+relative to the start and the unwrapped twist are this module's, for the screwing.
+
 Planning: from a start state (pose, velocity, gripper) towards a goal, at ``dt`` (0.1 s) output
 resolution with 1 ms integration steps (semi-implicit Euler), until the state is within the
 goal thresholds (position, orientation angle, gripper) once the nominal duration has passed, or
@@ -72,14 +95,15 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from lfd_data.geometry import quat_exp, quat_log, quat_make_continuous, quat_multiply, quat_conjugate, quat_angle
+from lfd_data.geometry import (quat_angle, quat_conjugate, quat_exp, quat_log, quat_make_continuous, quat_multiply,
+                               quat_rotate)
 from lfd_data.model import DataError
 from numba import njit
 from scipy.interpolate import CubicSpline
 from scipy.signal import savgol_filter
 
 DMP_FORMAT = "lfd.cartesian_dmp"
-DMP_VERSION = 1
+DMP_VERSION = 2                  # 2: adds the twist chart (written only for multi-turn DMPs)
 LN20 = math.log(20.0)
 DEFAULT_ALPHA = LN20             # with this alpha, tau equals the demonstration's duration
 DEFAULT_K = 100.0                # spring constant; D = 2 sqrt(K) (critical damping)
@@ -94,6 +118,7 @@ SMOOTHING_WINDOW = 0             # samples; 0: none (recordings arrive smoothed)
 MIN_SAMPLES = 3
 DEFAULT_ANGLE_THRESHOLD = math.radians(2.0)
 DEFAULT_GRIPPER_THRESHOLD = 0.002
+MULTI_TURN_ANGLE = math.pi       # rad: a longer demonstrated rotation is learned in the twist chart
 
 
 @dataclass
@@ -144,6 +169,77 @@ def _rotvec_to_goal(goal_q: np.ndarray, q: np.ndarray) -> np.ndarray:
     if r[-1, 3] < 0:  # the chart is centred at the goal: r = identity there
         r = -r
     return 2.0 * quat_log(r)
+
+
+def _summed_rotation(quats: np.ndarray) -> np.ndarray:
+    """sum_k 2 log(conj(q_{k-1}) q_k): the demonstration's rotation, summed in the body frame (3,)."""
+    if len(quats) < 2:
+        return np.zeros(3)
+    rel = quat_multiply(quat_conjugate(quats[:-1]), quats[1:])
+    rel = np.where(rel[:, 3:4] < 0, -rel, rel)
+    return np.sum(2.0 * quat_log(rel), axis=0)
+
+
+def _twist_angle(r: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """The twist angle of rotation(s) r about ``axis`` (swing-twist), in (-pi, pi] (rotation, not quaternion)."""
+    r = np.atleast_2d(r)
+    phi = 2.0 * np.arctan2(r[:, :3] @ axis, r[:, 3])
+    return np.mod(phi + np.pi, 2.0 * np.pi) - np.pi
+
+
+def _swing(r: np.ndarray, axis: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """sigma = 2 log(s) of the swing s = r * conj(exp(phi axis / 2)), hemisphere w >= 0: (N, 3), perpendicular to axis."""
+    r = np.atleast_2d(r)
+    twist = quat_exp(0.5 * np.asarray(phi, float).reshape(-1, 1) * axis[None, :])
+    sw = quat_multiply(r, quat_conjugate(twist))
+    sw = np.where(sw[:, 3:4] < 0, -sw, sw)
+    sigma = 2.0 * quat_log(sw)
+    return sigma - (sigma @ axis)[:, None] * axis[None, :]   # remove rounding along the axis
+
+
+def _twist_chart(q0: np.ndarray, quats: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Twist-chart coordinates c = sigma + phi a of a sign-continuous quaternion sequence relative to q0 (N, 3).
+
+    The twist angle is unwrapped along the sequence (consecutive samples less than pi apart in twist)."""
+    r = quat_multiply(quat_conjugate(q0)[None, :], quats)
+    phi = np.unwrap(_twist_angle(r, axis))
+    phi -= 2.0 * np.pi * np.round(phi[0] / (2.0 * np.pi))     # 0 at q0
+    return _swing(r, axis, phi) + phi[:, None] * axis[None, :]
+
+
+def _twist_chart_inverse(q0: np.ndarray, c: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """q = q0 * exp(sigma / 2) * exp(phi a / 2) for chart coordinates c (N, 3) -> (N, 4), sign-continuous."""
+    c = np.atleast_2d(c)
+    phi = c @ axis
+    sigma = c - phi[:, None] * axis[None, :]
+    q = quat_multiply(quat_multiply(np.broadcast_to(q0, (len(c), 4)), quat_exp(0.5 * sigma)),
+                      quat_exp(0.5 * phi[:, None] * axis[None, :]))
+    return quat_make_continuous(q)
+
+
+def _right_jacobian(sigma: np.ndarray) -> np.ndarray:
+    """Right Jacobian of SO(3)'s exponential map at rotation vectors sigma (N, 3) -> (N, 3, 3)."""
+    th = np.linalg.norm(sigma, axis=1)
+    k = np.zeros((len(sigma), 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -sigma[:, 2], sigma[:, 1], -sigma[:, 0]
+    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = sigma[:, 2], -sigma[:, 1], sigma[:, 0]
+    small = th < 1e-6
+    ts = np.where(small, 1.0, th)
+    a = np.where(small, 0.5, (1.0 - np.cos(ts)) / ts**2)
+    b = np.where(small, 1.0 / 6.0, (ts - np.sin(ts)) / ts**3)
+    return np.eye(3)[None] - a[:, None, None] * k + b[:, None, None] * (k @ k)
+
+
+def _twist_angular_velocity(q: np.ndarray, c: np.ndarray, c_dot: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """World-frame angular velocity (N, 3) of q = q0 exp(sigma/2) exp(phi a/2) moving with dc/dt."""
+    phi = c @ axis
+    sigma = c - phi[:, None] * axis[None, :]
+    phi_dot = c_dot @ axis
+    sigma_dot = c_dot - phi_dot[:, None] * axis[None, :]
+    w_swing = np.einsum("nij,nj->ni", _right_jacobian(sigma), sigma_dot)      # body frame of q0 * s
+    twist = quat_exp(0.5 * phi[:, None] * axis[None, :])
+    w_body = quat_rotate(quat_conjugate(twist), w_swing) + phi_dot[:, None] * axis[None, :]
+    return quat_rotate(q, w_body)
 
 
 def _check_pose_array(poses: np.ndarray, what: str) -> np.ndarray:
@@ -198,7 +294,8 @@ class CartesianDmp:
 
     def __init__(self, basis: str, num_bases: int, k_gain: float, d_gain: float, alpha: float, tau: float,
                  weights: np.ndarray, start_pose: np.ndarray, goal_pose: np.ndarray, start_gripper: float,
-                 goal_gripper: float, demo_duration: float, demo_start_velocity=None) -> None:
+                 goal_gripper: float, demo_duration: float, demo_start_velocity=None, twist_axis=None,
+                 twist_angle: float = 0.0) -> None:
         if basis not in BASES:
             raise DataError(f"unknown basis {basis!r} (expected one of {BASES})")
         self.basis = basis
@@ -213,6 +310,16 @@ class CartesianDmp:
         # smoothed data: the start state that reproduces the exemplar. Not part of DmpParameters.
         self.demo_start_velocity = np.zeros(6) if demo_start_velocity is None else \
             np.asarray(demo_start_velocity, float).reshape(6)
+        # The twist chart (module docstring): None for the goal chart; else the unit twist axis in
+        # the start's body frame and the demonstrated twist angle phi_T (rad, may exceed pi).
+        self.twist_axis = None
+        self.twist_angle = 0.0
+        if twist_axis is not None:
+            a = np.asarray(twist_axis, float).reshape(3)
+            na = float(np.linalg.norm(a))
+            if not (math.isfinite(na) and abs(na - 1.0) < 1e-6 and math.isfinite(float(twist_angle))):
+                raise DataError(f"DMP twist axis must be a unit vector and its angle finite, got {a.tolist()}, {twist_angle}")
+            self.twist_axis, self.twist_angle = a / na, float(twist_angle)
         for name, v in (("k_gain", self.k_gain), ("d_gain", self.d_gain), ("alpha", self.alpha), ("tau", self.tau)):
             if not (math.isfinite(v) and v > 0):
                 raise DataError(f"DMP parameter {name} must be positive, got {v}")
@@ -263,7 +370,13 @@ class CartesianDmp:
 
         quats = quat_make_continuous(poses[:, 3:])
         goal_q = quats[-1]
-        e_raw = _rotvec_to_goal(goal_q, quats)
+        summed = _summed_rotation(quats)
+        twist_axis = None
+        if float(np.linalg.norm(summed)) > MULTI_TURN_ANGLE:   # the twist chart (module docstring)
+            twist_axis = summed / float(np.linalg.norm(summed))
+            e_raw = _twist_chart(quats[0], quats, twist_axis)
+        else:
+            e_raw = _rotvec_to_goal(goal_q, quats)
         dt_med = float(np.median(np.diff(t)))
         uniform = np.max(np.abs(np.diff(t) - dt_med)) <= 0.25 * dt_med
         raw = np.hstack([poses[:, :3], e_raw, grippers[:, None]])       # (T, 7)
@@ -285,32 +398,37 @@ class CartesianDmp:
         # Velocities / accelerations by central finite differences on the dense grid.
         vel = np.gradient(y_all, t_all, axis=0, edge_order=2)
         acc = np.gradient(vel, t_all, axis=0, edge_order=2)
-        q_all = quat_multiply(quat_exp(-0.5 * y_all[:, 3:6]), goal_q)   # q = exp(-e/2) * g
-        q_all = quat_make_continuous(q_all)
-        omega = np.zeros((len(q_all), 3))
-        rel = quat_make_continuous(quat_multiply(q_all[2:], quat_conjugate(q_all[:-2])))
-        omega[1:-1] = 2.0 * quat_log(rel) / (t_all[2:] - t_all[:-2])[:, None]
-        omega[0] = 2.0 * quat_log(quat_multiply(q_all[1], quat_conjugate(q_all[0]))) / (t_all[1] - t_all[0])
-        omega[-1] = 2.0 * quat_log(quat_multiply(q_all[-1], quat_conjugate(q_all[-2]))) / (t_all[-1] - t_all[-2])
-        vel[:, 3:6] = omega
-        acc[:, 3:6] = np.gradient(omega, t_all, axis=0, edge_order=2)
+        if twist_axis is None:
+            q_all = quat_multiply(quat_exp(-0.5 * y_all[:, 3:6]), goal_q)   # q = exp(-e/2) * g
+            q_all = quat_make_continuous(q_all)
+            omega = np.zeros((len(q_all), 3))
+            rel = quat_make_continuous(quat_multiply(q_all[2:], quat_conjugate(q_all[:-2])))
+            omega[1:-1] = 2.0 * quat_log(rel) / (t_all[2:] - t_all[:-2])[:, None]
+            omega[0] = 2.0 * quat_log(quat_multiply(q_all[1], quat_conjugate(q_all[0]))) / (t_all[1] - t_all[0])
+            omega[-1] = 2.0 * quat_log(quat_multiply(q_all[-1], quat_conjugate(q_all[-2]))) / (t_all[-1] - t_all[-2])
+            vel[:, 3:6] = omega
+            acc[:, 3:6] = np.gradient(omega, t_all, axis=0, edge_order=2)
+        else:  # the twist chart's coordinates move like a position; the start's angular velocity in the torso frame
+            omega = _twist_angular_velocity(quats[:1], y_all[:1, 3:6], vel[:1, 3:6], twist_axis)
         vel[n_demo + 1:] = 0.0
         acc[n_demo + 2:] = 0.0
 
         s = phase(t_all, tau, alpha)
-        # "g - x" per dimension: the goal minus the state for position and gripper; the rotation
-        # vector e(q) = 2 log(g * conj(q)), which is the chart coordinate itself, for orientation.
+        # "g - x" per dimension: the goal minus the state for position, gripper and the twist chart;
+        # in the goal chart the rotation vector e(q) = 2 log(g * conj(q)), the chart coordinate itself.
         err = raw[-1] - y_all
-        err[:, 3:6] = y_all[:, 3:6]
         err0 = raw[-1] - raw[0]
-        err0[3:6] = e_raw[0]
+        if twist_axis is None:
+            err[:, 3:6] = y_all[:, 3:6]
+            err0[3:6] = e_raw[0]
         f_target = (tau**2 * acc + d_gain * tau * vel) / k_gain - err + err0 * s[:, None]
         design = basis_functions(basis, num_bases, log_phase(s)) * s[:, None]
         weights = _least_squares(design, f_target)
         start_pose = np.concatenate([poses[0, :3], quats[0]])
         goal_pose = np.concatenate([poses[-1, :3], goal_q])
         return cls(basis, num_bases, k_gain, d_gain, alpha, tau, weights.T, start_pose, goal_pose,
-                   float(grippers[0]), float(grippers[-1]), duration, np.concatenate([vel[0, :3], omega[0]]))
+                   float(grippers[0]), float(grippers[-1]), duration, np.concatenate([vel[0, :3], omega[0]]),
+                   twist_axis=twist_axis, twist_angle=float(raw[-1, 3:6] @ twist_axis) if twist_axis is not None else 0.0)
 
     # -- forcing term -----------------------------------------------------------------------------
     def forcing(self, s: np.ndarray) -> np.ndarray:
@@ -367,9 +485,12 @@ class CartesianDmp:
         if n_out > 100_000 or n_out * n_sub > 20_000_000:
             raise DataError(f"plan of {max_time} s at dt={dt} s with tau={tau} s is too long ({n_out} points)")
 
+        check_from = int(math.ceil(max(0.0, tau * self.nominal_duration_factor - t0) / dt - 1e-9))
+        if self.twist_axis is not None:
+            return self._plan_twist(x0, v0, y0, g, gy, tau, dt, h, n_sub, n_out, check_from, t0, goal_threshold,
+                                    goal_angle_threshold, goal_gripper_threshold)
         # The quaternion goal's sign: the one nearest the start (shortest rotation).
         gq = g[3:] if np.dot(g[3:], x0[3:]) >= 0 else -g[3:]
-        check_from = int(math.ceil(max(0.0, tau * self.nominal_duration_factor - t0) / dt - 1e-9))
         out, n, at_goal = _integrate(
             x0[:3].copy(), v0[:3] * tau, x0[3:].copy(), v0[3:] * tau, y0, g[:3].copy(), gq.copy(), gy,
             np.ascontiguousarray(self.weights), BASES.index(self.basis), self.alpha, float(t0),
@@ -387,9 +508,53 @@ class CartesianDmp:
             tau=tau, dt=float(dt))
         return res
 
+    def goal_twist_chart(self, start_q, goal_q) -> np.ndarray:
+        """The goal's twist-chart coordinates relative to a start (module docstring), (3,).
+
+        The twist angle is the goal's, relative to the start, plus the number of whole turns that
+        brings it nearest the demonstrated twist angle; the swing is the goal's own."""
+        a = self.twist_axis
+        r = quat_multiply(quat_conjugate(np.asarray(start_q, float)), np.asarray(goal_q, float))
+        phi = float(_twist_angle(r, a)[0])
+        phi += 2.0 * math.pi * round((self.twist_angle - phi) / (2.0 * math.pi))
+        return _swing(r, a, np.array([phi]))[0] + phi * a
+
+    def _plan_twist(self, x0, v0, y0, g, gy, tau, dt, h, n_sub, n_out, check_from, t0, thr_x, thr_a, thr_y):
+        """plan() in the twist chart: eqs. 4.1-4.3 on (position, chart coordinate, gripper), then back to quaternions."""
+        a = self.twist_axis
+        c_goal = self.goal_twist_chart(x0[3:], g[3:])
+        state0 = np.concatenate([x0[:3], np.zeros(3), [y0]])
+        goal = np.concatenate([g[:3], c_goal, [gy]])
+        vel0 = np.zeros(7)
+        vel0[:3] = v0[:3] * tau
+        vel0[3:6] = quat_rotate(quat_conjugate(x0[3:]), v0[3:]) * tau   # body rate = dc/dt at c = 0
+        out, n, at_goal = _integrate_linear(state0, vel0, goal, np.ascontiguousarray(self.weights),
+                                            BASES.index(self.basis), self.alpha, float(t0), self.k_gain, self.d_gain,
+                                            tau, h, n_sub, n_out, check_from, float(thr_x), float(thr_a), float(thr_y))
+        out = out[: n + 1]
+        if not np.all(np.isfinite(out)):
+            raise DataError("the DMP plan diverged (NaN or inf); check the DMP parameters and tau")
+        c, c_dot = out[:, 3:6], out[:, 10:13] / tau
+        quats = _twist_chart_inverse(x0[3:], c, a)
+        poses = np.hstack([out[:, 0:3], quats])
+        vel = np.hstack([out[:, 7:10] / tau, _twist_angular_velocity(quats, c, c_dot, a)])
+        return DmpPlanResult(
+            times=dt * np.arange(n + 1), poses=poses, velocities=vel, grippers=out[:, 6].copy(), at_goal=bool(at_goal),
+            gripper_velocities=out[:, 13] / tau, position_error=float(np.linalg.norm(poses[-1, :3] - g[:3])),
+            orientation_error=float(quat_angle(poses[-1, 3:], g[3:])), gripper_error=abs(float(out[-1, 6]) - gy),
+            tau=tau, dt=float(dt))
+
     # -- serialization ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return {"format": DMP_FORMAT, "version": DMP_VERSION, "basis": self.basis, "num_bases": self.num_bases,
+        """A JSON-able dict; version 1 (readable by older versions) unless the DMP uses the twist chart."""
+        d = self._base_dict()
+        if self.twist_axis is not None:
+            d.update(version=DMP_VERSION, orientation_chart="twist", twist_axis=self.twist_axis.tolist(),
+                     twist_angle=self.twist_angle)
+        return d
+
+    def _base_dict(self) -> dict[str, Any]:
+        return {"format": DMP_FORMAT, "version": 1, "basis": self.basis, "num_bases": self.num_bases,
                 "k_gain": self.k_gain, "d_gain": self.d_gain, "alpha": self.alpha, "tau": self.tau,
                 "u_end": U_END, "forcing_dimensions": FORCING_DIMENSIONS,
                 "weights": self.weights.tolist(), "start_pose": self.start_pose.tolist(),
@@ -406,10 +571,15 @@ class CartesianDmp:
                 raise DataError(f"Cartesian DMP version {d.get('version')} is not supported (<= {DMP_VERSION})")
             if float(d.get("u_end", U_END)) != U_END:
                 raise DataError(f"Cartesian DMP basis domain {d.get('u_end')} differs from this version's {U_END}")
+            chart = d.get("orientation_chart", "goal")
+            if chart not in ("goal", "twist"):
+                raise DataError(f"unknown orientation chart {chart!r} (expected 'goal' or 'twist')")
             return cls(d["basis"], int(d["num_bases"]), d["k_gain"], d["d_gain"], d["alpha"], d["tau"],
                        np.asarray(d["weights"], float), np.asarray(d["start_pose"], float),
                        np.asarray(d["goal_pose"], float), d["start_gripper"], d["goal_gripper"], d["demo_duration"],
-                       d.get("demo_start_velocity"))
+                       d.get("demo_start_velocity"),
+                       twist_axis=d["twist_axis"] if chart == "twist" else None,
+                       twist_angle=float(d["twist_angle"]) if chart == "twist" else 0.0)
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, DataError):
                 raise
@@ -526,6 +696,41 @@ def _integrate(x, v, q, eta, y, goal_x, goal_q, goal_y, weights, basis_code, alp
             d = abs(q[0] * goal_q[0] + q[1] * goal_q[1] + q[2] * goal_q[2] + q[3] * goal_q[3])
             ang = 2.0 * math.acos(min(1.0, d))
             if dx <= thr_x and ang <= thr_a and abs(y - goal_y) <= thr_y:
+                at_goal = True
+                break
+    return out, n, at_goal
+
+
+@njit(cache=True)
+def _integrate_linear(x, v, goal, weights, basis_code, alpha, t0, K, D, tau, h, n_sub, n_out, check_from,
+                      thr_x, thr_a, thr_y):
+    """Semi-implicit Euler integration of eqs. 4.1-4.3 on 7 coordinates (position, twist chart, gripper).
+
+    Rows of the output: state (7), scaled velocity (7). Goal check: position distance, chart distance
+    (no smaller than the rotation angle to the goal), gripper distance."""
+    out = np.zeros((n_out + 1, 14))
+    f = np.zeros(weights.shape[0])
+    x0 = x.copy()
+    at_goal = False
+    out[0, 0:7] = x
+    out[0, 7:14] = v
+    k = 0
+    n = 0
+    for step in range(1, n_out + 1):
+        for _ in range(n_sub):
+            sk = math.exp(-alpha * (t0 + k * h) / tau)
+            _forcing_at(weights, basis_code, sk, f)
+            for j in range(7):
+                v[j] += h / tau * (K * (goal[j] - x[j]) - D * v[j] - K * (goal[j] - x0[j]) * sk + K * f[j])
+                x[j] += h / tau * v[j]
+            k += 1
+        out[step, 0:7] = x
+        out[step, 7:14] = v
+        n = step
+        if step >= check_from:
+            dx = math.sqrt((x[0] - goal[0]) ** 2 + (x[1] - goal[1]) ** 2 + (x[2] - goal[2]) ** 2)
+            dc = math.sqrt((x[3] - goal[3]) ** 2 + (x[4] - goal[4]) ** 2 + (x[5] - goal[5]) ** 2)
+            if dx <= thr_x and dc <= thr_a and abs(x[6] - goal[6]) <= thr_y:
                 at_goal = True
                 break
     return out, n, at_goal

@@ -14,6 +14,12 @@ from lfd_executive.dmp import FORCING_DIMENSIONS, CartesianDmp, DmpPlanResult
 
 
 def dmp_to_msg(dmp: CartesianDmp) -> DmpParameters:
+    """CartesianDmp -> DmpParameters; raises DataError for a multi-turn (twist-chart) DMP, which the
+    message cannot carry yet (it has no twist axis / angle: sent without them, its turns would be lost)."""
+    if dmp.twist_axis is not None:
+        raise DataError(f"a multi-turn DMP ({dmp.twist_angle / (2 * np.pi):.2f} turns, twist chart) cannot be sent as "
+                        "lfd_msgs/DmpParameters, which has no twist axis or angle; plan it in-process "
+                        "(lfd_executive.replay.CorePlanner)")
     return DmpParameters(basis=dmp.basis, num_bases=int(dmp.num_bases), k_gain=float(dmp.k_gain), d_gain=float(dmp.d_gain),
                          alpha=float(dmp.alpha), tau=float(dmp.tau), forcing_dimensions=FORCING_DIMENSIONS,
                          weights=[float(w) for w in dmp.weights.reshape(-1)], start_pose=pose_to_msg(dmp.start_pose),

@@ -118,11 +118,12 @@ class DmpPlannerNode(Node):
             k_gain = float(request.k_gain) if request.k_gain > 0 else float(self.get_parameter("k_gain").value)
             dmp = CartesianDmp.fit(np.asarray(request.times, float), poses, grippers, basis=basis, num_bases=num_bases,
                                    k_gain=k_gain, name="learn_dmp request")
+            dmp_msg = dmp_to_msg(dmp)   # refuses a multi-turn DMP the message cannot carry
         except DataError as exc:
             return self._fail(response, str(exc))
         except Exception as exc:  # the node keeps serving whatever arrives
             return self._fail(response, f"learning failed: {type(exc).__name__}: {exc}")
-        response.dmp = dmp_to_msg(dmp)
+        response.dmp = dmp_msg
         response.tau = float(dmp.tau)
         response.success = True
         response.message = (f"learned a {dmp.basis} DMP ({dmp.num_bases} bases, K={dmp.k_gain:g}, D={dmp.d_gain:.3g}) "
