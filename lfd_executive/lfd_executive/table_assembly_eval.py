@@ -37,7 +37,15 @@ end or has ended beside what it needed to bring about:
 * an insertion (after a primitive, the leg in the hand, upright within 10 deg, the screw tip on
   the board (at most 2 cm above the hole's mouth) 3 mm - 5 cm off the hole's axis, not engaged): the
   operator slides the tabletop by the tip's lateral offset (at most 5 cm, counted), so that the
-  hole is under the tip; the screw joint decides engagement as always.
+  hole is under the tip; the screw joint decides engagement as always;
+* a screw held over the hole (after a primitive, the leg in the hand, upright within 10 deg, the tip
+  within the joint's 3 mm of the hole's axis but more than its 2 mm window and at most 5 cm above
+  the mouth, not engaged): the operator pushes the end effector holding the leg straight down to
+  1 mm below the mouth (a move of at most 5 cm, counted). This is the generalisation error the
+  carry-and-search primitive leaves: its goal is the gripper's pose in the tabletop's frame, and the
+  teacher grasps the leg anywhere from 10.7 mm below to 10.4 mm above its centre (the gripper's
+  height over the upright leg's centre at the arm switch, measured on the 8 shipped bags), so a
+  replayed tip can end up to ~2 cm above the hole.
 
 Nothing else: the operator never turns the leg, never closes a gripper, never moves anything
 further than 5 cm, and at most ``max_assists`` times per trial. A trial is judged exactly as
@@ -55,6 +63,15 @@ from lfd_data import DataError
 TASK = "table_assembly"
 DEMO_CONFIGS = 8              # configurations 1-8 of bags/table_assembly/configurations.yaml
 CORRECTIONS = {"difficult_angle": 8, "far_away": 9}   # 0-based index of the configuration of each correction
+# Perception in the replays: the objects' ground-truth poses, as in the demonstrations (the shipped
+# bags were recorded with ground-truth fiducials, bags/README.md). With the head camera's detections
+# the held leg's marker is out of view once the leg stands upright, and the replay keeps its last
+# detection (offline.SimRobot), where it lay before the carry: the right arm's grasp of the leg's top,
+# in the leg's frame, then went 16 cm beside it (trial 1, measured).
+USE_FIDUCIALS = False
+PERCEPTION = "ground-truth object poses (as the demonstrations were recorded)"
+GOAL_THRESHOLD = 0.002        # m: a DMP plan ends this close to its goal (the replay's default, 1 cm, left the
+#                               screw tip 10 mm above the hole's mouth, outside the screw's 2 mm engagement band)
 
 
 # -- demonstrations -----------------------------------------------------------------------------------
@@ -179,8 +196,9 @@ class SimulatedOperator:
     """The operator of Table 5.1's assists (module doc): at most ``MAX_ASSIST_MOVE`` per move, only
     to put a grasp or an insertion that ended beside its target onto it; every move counted."""
 
-    def __init__(self, enabled: bool = True, max_assists: int = 6) -> None:
+    def __init__(self, enabled: bool = True, max_assists: int = 6, kinematics=None) -> None:
         self.enabled, self.max_assists = enabled, max_assists
+        self.kinematics = kinematics      # for pressing a held leg down (the arm moved by IK); None: no press
         self.moves: list[dict] = []
 
     @property
@@ -230,6 +248,28 @@ class SimulatedOperator:
         if off is not None:
             self._move_body(sim, ta.TABLETOP_ID, off, f"the screw tip {np.linalg.norm(off) * 100:.1f} cm beside the hole")
             sim.step(int(round(0.2 / sim.dt)))   # the joint decides engagement as always
+        if not self._allowed() or self.kinematics is None or sim.held_object(arm) != ta.LEG_ID:
+            return
+        leg, top = screw.poses()
+        drop = press_assist_depth(leg, top, screw.tip_in_leg, screw.state.engaged)
+        if drop is not None:
+            self._press_down(sim, arm, drop)
+
+    def _press_down(self, sim, arm: int, drop: float) -> None:
+        """Move the end effector holding the leg straight down by ``drop`` (m) in 1 s, as an operator
+        pushing the arm: IK of the lowered tool pose, the gripper as it is; counted as one move."""
+        q0 = sim.arm_positions(arm)
+        tool = np.asarray(self.kinematics.fk(arm, q0), float)
+        a = np.linspace(0.0, 1.0, 11)[1:]
+        poses = np.tile(tool, (len(a), 1))
+        poses[:, 2] -= drop * a
+        ik = self.kinematics.ik_trajectory(arm, poses, q0)
+        if not ik.all_ok:
+            return                        # the operator cannot push the arm there either
+        sim.execute(arm, a * 1.0, ik.q, None, settle=0.2)
+        self.moves.append({"time": round(float(sim.time), 2), "object": f"{('left', 'right')[arm]} end effector",
+                           "distance_m": round(float(drop), 4),
+                           "why": f"the held screw tip {drop * 1000:.0f} mm above the hole's mouth"})
 
 
 def grasp_assist_offset(tool: np.ndarray, leg: np.ndarray) -> np.ndarray | None:
@@ -283,6 +323,30 @@ def insertion_assist_offset(leg: np.ndarray, top: np.ndarray, tip_in_leg: np.nda
     return d[:2]
 
 
+def press_assist_depth(leg: np.ndarray, top: np.ndarray, tip_in_leg: np.ndarray, engaged: bool) -> float | None:
+    """How far (m) the operator pushes the end effector holding the leg down so that its screw tip,
+    over the hole, reaches the hole's mouth (world poses), or None: none once engaged, none unless
+    the tip is within the joint's lateral tolerance of the hole's axis (else the tabletop slide comes
+    first), the leg upright within the joint's tolerance and the tip more than the joint's window
+    (2 mm) and at most ``MAX_ASSIST_MOVE`` above the mouth. The push ends 1 mm below the mouth, inside
+    the joint's engagement window; the joint decides as always."""
+    from lfd_data.geometry import quat_to_matrix
+    from lfd_sim_bridge import table_assembly as ta
+
+    if engaged:
+        return None
+    Rl, Rt = quat_to_matrix(np.asarray(leg[3:], float)), quat_to_matrix(np.asarray(top[3:], float))
+    n = Rt[:, 2]
+    d = leg[:3] + Rl @ tip_in_leg - (top[:3] + Rt @ ta.HOLE_IN_TOP)
+    height = float(d @ n)
+    lateral = float(np.linalg.norm(d - (d @ n) * n))
+    tilt = float(np.degrees(np.arccos(np.clip(Rl[:, 2] @ n, -1, 1))))
+    if not (lateral <= ta.HOLE_TOLERANCE and ta.HOLE_ABOVE < height and height + 0.001 <= MAX_ASSIST_MOVE
+            and tilt <= ta.UPRIGHT_TOLERANCE_DEG):
+        return None
+    return height + 0.001
+
+
 def make_operator_robot(sim, kinematics, object_ids, operator: SimulatedOperator, use_fiducials: bool = True):
     """The replay Robot on ``sim`` (offline.SimRobot) with ``operator`` watching every primitive."""
     from lfd_executive.offline import SimRobot
@@ -331,7 +395,7 @@ def load_trials(path=NOVEL) -> list[dict]:
 
 
 def run_trial(model, method: str, configuration: dict, *, assists: bool, seed: int, kinematics=None,
-              use_fiducials: bool = True, timeout: float = 900.0, max_primitives: int = 0) -> dict:
+              use_fiducials: bool = USE_FIDUCIALS, timeout: float = 900.0, max_primitives: int = 0) -> dict:
     """One trial: a fresh simulator in ``configuration``, the model replayed with ``method``
     (Algorithm 5 step 5), the operator (assists on or off), then the judge after 1 s of settling."""
     from lfd_sim_bridge import table_assembly as ta
@@ -342,13 +406,14 @@ def run_trial(model, method: str, configuration: dict, *, assists: bool, seed: i
     from lfd_executive.replay import TaskReplayer
 
     kin = kinematics or Pr2Kinematics()
-    operator = SimulatedOperator(enabled=assists)
+    operator = SimulatedOperator(enabled=assists, kinematics=kin)
     t0 = time.perf_counter()
     with Pr2Sim(load_scene(TASK).with_object_poses(configuration), seed=seed) as sim:
         sim.step(int(round(0.3 / sim.dt)))       # the scene settles
         robot = make_operator_robot(sim, kin, model.demonstrations[0].object_ids, operator, use_fiducials)
-        replayer = TaskReplayer(model, robot, method=method, max_primitives=max_primitives)
-        result = replayer.run(timeout=timeout)
+        replayer = TaskReplayer(model, robot, method=method, max_primitives=max_primitives, goal_threshold=GOAL_THRESHOLD)
+        states = []
+        result = replayer.run(timeout=timeout, progress=lambda record, n: states.append(scene_state(sim)))
         sim.hold()
         sim.step(int(round(1.0 / sim.dt)))
         # a replay stopped by a plan the arm cannot follow before it ever held the leg: out of reach
@@ -360,11 +425,25 @@ def run_trial(model, method: str, configuration: dict, *, assists: bool, seed: i
             "reason": verdict.reason.split(":")[0] if verdict.reason else "", "verdict": str(verdict),
             "replay_reached_end": bool(result.success), "replay_message": result.message,
             "primitives": [{"node": r.node, "arm": r.arm, "frame": r.coordinate_frame, "success": r.success,
-                            "detail": r.detail} for r in result.executed],
+                            "detail": r.detail, "after": after} for r, after in zip(result.executed, states)],
             "sim_s": round(sim_time, 1), "wall_s": round(time.perf_counter() - t0, 1)}
 
 
-def live_correction(model, configuration: dict, demo_id: str, seed: int, kinematics=None, use_fiducials: bool = True,
+def scene_state(sim) -> dict:
+    """Ground truth after a primitive, for the report's account of where a trial went wrong: the
+    screw (engaged, depth, turns), who holds the leg, the leg's position and tilt, the tip's offset from the hole."""
+    from lfd_sim_bridge import table_assembly as ta
+
+    st = sim.table_assembly.screw.state
+    m = sim.table_assembly.screw.measure()
+    return {"engaged": bool(st.engaged), "depth_mm": round(1000 * float(m["depth"]), 1), "turns": round(float(st.turns), 2),
+            "leg_held_by": [("left", "right")[a] for a in (0, 1) if sim.held_object(a) == ta.LEG_ID],
+            "leg": [round(float(x), 3) for x in sim.world_object_poses()[ta.LEG_ID][:3]],
+            "tilt_deg": round(float(m["tilt_deg"]), 1), "lateral_mm": round(1000 * float(m["lateral"]), 1),
+            "grasp_miss": {("left", "right")[a]: sim.last_grasp_miss[a] for a in (0, 1) if sim.last_grasp_miss[a]}}
+
+
+def live_correction(model, configuration: dict, demo_id: str, seed: int, kinematics=None, use_fiducials: bool = USE_FIDUCIALS,
                     timeout: float = 900.0):
     """Thesis Ch. 5.3.3, Algorithm 5 step 6, in-process: replay ``model`` with FSA-split in
     ``configuration``; the operator interrupts at the contingency (a primitive that closed a gripper
@@ -397,7 +476,7 @@ def live_correction(model, configuration: dict, demo_id: str, seed: int, kinemat
                            f"({sim.last_grasp_miss[record.arm] or 'the leg out of reach'})")
                 cancel.set()
 
-        result = TaskReplayer(model, robot, method="fsa-split").run(timeout=timeout, progress=watch, cancel=cancel)
+        result = TaskReplayer(model, robot, method="fsa-split", goal_threshold=GOAL_THRESHOLD).run(timeout=timeout, progress=watch, cancel=cancel)
         sim.hold()
         if not why:
             if sim.table_assembly.screw.state.leg_ever_held or result.success:
@@ -437,12 +516,13 @@ def live_corrections(model, out_dir, seed: int, root: pathlib.Path, log=print):
 # -- learning -----------------------------------------------------------------------------------------
 
 def default_bags(root: pathlib.Path) -> tuple[list[pathlib.Path], list[pathlib.Path]]:
-    """(demonstration bags, correction bags) of bags/table_assembly (correction bags: those whose
-    demonstration is marked is_correction)."""
+    """(demonstration bags, correction bags) of bags/table_assembly and bags/table_assembly_corrections
+    (correction bags: those whose demonstration is marked is_correction, in either folder)."""
     from lfd_data.bags import load_demonstrations
 
-    base = root / "bags" / TASK
-    bags = sorted(p for p in base.iterdir() if (p / "metadata.yaml").is_file()) if base.is_dir() else []
+    bags = []
+    for base in (root / "bags" / TASK, root / "bags" / f"{TASK}_corrections"):
+        bags += sorted(p for p in base.iterdir() if (p / "metadata.yaml").is_file()) if base.is_dir() else []
     demos, corr = [], []
     for p in bags:
         (corr if load_demonstrations([p])[0].is_correction else demos).append(p)
@@ -627,7 +707,7 @@ def run(args) -> int:
     info = {"task": TASK, "seed": args.seed, "chains": args.chains, "iterations": args.iterations,
             "demonstrations": [d.demo_id for d in demos], "corrections": [d.demo_id for d in corrections],
             "corrections_source": "correction bags" if live_info is None else "live: interrupt, the teacher's correction, relearn",
-            "live_corrections": live_info, "perception": "the head camera's fiducials",
+            "live_corrections": live_info, "perception": PERCEPTION,
             "configurations": str(args.configurations or NOVEL)}
     for t in trials:
         t["methods"] = {}
