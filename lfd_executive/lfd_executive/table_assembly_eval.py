@@ -70,8 +70,8 @@ CORRECTIONS = {"difficult_angle": 8, "far_away": 9}   # 0-based index of the con
 # in the leg's frame, then went 16 cm beside it (trial 1, measured).
 USE_FIDUCIALS = False
 PERCEPTION = "ground-truth object poses (as the demonstrations were recorded)"
-GOAL_THRESHOLD = 0.002        # m: a DMP plan ends this close to its goal (the replay's default, 1 cm, left the
-#                               screw tip 10 mm above the hole's mouth, outside the screw's 2 mm engagement band)
+GOAL_THRESHOLD = 0.002        # m: a DMP plan ends this close to its goal (the replay's default, 1 cm, may end a
+#                               plan further from its goal than the screw's 2-3 mm engagement window)
 
 
 # -- demonstrations -----------------------------------------------------------------------------------

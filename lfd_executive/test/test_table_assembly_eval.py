@@ -106,6 +106,26 @@ def test_insertion_assist_moves_the_tabletop_under_a_tip_beside_the_hole():
     assert tae.insertion_assist_offset(leg5, top, tip_in_leg, engaged=False) is None
 
 
+def test_press_assist_pushes_a_held_tip_over_the_hole_down_to_its_mouth():
+    top = np.r_[0.62, 0.0, 0.765, 0, 0, 0, 1.0]
+    hole = top[:3] + ta.HOLE_IN_TOP
+    leg, tip_in_leg = _upright_leg_with_tip_at(hole + [0.001, 0.0, 0.009])      # 9 mm above, over the hole
+    assert tae.press_assist_depth(leg, top, tip_in_leg, engaged=False) == pytest.approx(0.010)   # to 1 mm below
+    assert tae.press_assist_depth(leg, top, tip_in_leg, engaged=True) is None
+    # within the joint's 2 mm window it engages by itself; 6 cm above is more than the rule allows
+    for above in (0.0015, 0.06):
+        leg2, _ = _upright_leg_with_tip_at(hole + [0.0, 0.0, above])
+        assert tae.press_assist_depth(leg2, top, tip_in_leg, engaged=False) is None
+    # beside the hole (the tabletop slide's case) or leaning 20 deg: no push
+    leg3, _ = _upright_leg_with_tip_at(hole + [0.005, 0.0, 0.009])
+    assert tae.press_assist_depth(leg3, top, tip_in_leg, engaged=False) is None
+    leg4 = leg.copy()
+    a = np.deg2rad(20.0)
+    leg4[3:] = [np.sin(a / 2), 0, 0, np.cos(a / 2)]
+    leg4[:3] = hole + [0.0, 0.0, 0.009] - quat_to_matrix(leg4[3:]) @ tip_in_leg
+    assert tae.press_assist_depth(leg4, top, tip_in_leg, engaged=False) is None
+
+
 def test_table_summary_counts_fails_and_averages_assists_of_successes():
     def r(ok, n):
         return {"success": ok, "assists": n, "verdict": "", "replay_message": "", "assist_moves": []}
