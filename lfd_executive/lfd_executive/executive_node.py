@@ -334,12 +334,14 @@ class ExecutiveNode(Node):
                 self.get_logger().error(f"correction not recorded: {start.message}")
                 return
             if self.get_parameter("teacher_corrections").value:
-                taught = wait_future(self._teacher.call_async(RunTeacher.Request(task_name=task, from_current_state=True, seed=len(self.corrections))),
+                taught = wait_future(self._teacher.call_async(RunTeacher.Request(task_name=task, from_current_state=True, seed=len(self.corrections),
+                                                                       recording_token=start.recording_token)),
                                      300.0, "the teacher's correction")
                 if not taught.success:
                     self.get_logger().error(f"the teacher could not demonstrate the correction: {taught.message}")
             else:
-                self.get_logger().info("recording the correction: demonstrate the rest of the task, then call /lfd/stop_recording")
+                self.get_logger().info("recording the correction: demonstrate the rest of the task, then call /lfd/stop_recording "
+                                       f"(a /lfd/run_teacher meanwhile needs recording_token {start.recording_token!r})")
                 return
             stop = wait_future(self._recorder_stop.call_async(StopRecording.Request()), 60.0, "stopping the recording")
             if stop.success:

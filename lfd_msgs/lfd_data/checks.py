@@ -9,13 +9,20 @@ that names the field and what it must be.
   letters, digits, ``_ . -``, not starting with a dot, no separators, no ``..``.
 - :func:`check_path`: a path given by a caller: no ``..`` component, no NUL byte, its last
   component a safe name when it names something lfd creates.
+- :func:`new_recording_token`, :func:`token_digest`, :func:`check_recording_owner`: who may act on
+  the robot while a demonstration is recorded. ``/lfd/start_recording`` answers its caller with a
+  random token; the recorder's latched status topic carries only the token's SHA-256; a request
+  that moves the robot during a recording (``/lfd/run_teacher``) must carry the token, so a second
+  client cannot act under someone else's recording (a ROS 2 service request does not say who calls).
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import pathlib
 import re
+import secrets
 from typing import Any
 
 from lfd_data.model import DataError
@@ -135,3 +142,28 @@ def check_request_numbers(request: Any, what: str = "request") -> Any:
             x = a[bad[0]]
             raise DataError(f"{what} field {at} must be a finite number (got {'NaN' if np.isnan(x) else x})")
     return request
+
+
+def new_recording_token() -> str:
+    """A fresh, unguessable recording token (32 hex digits)."""
+    return secrets.token_hex(16)
+
+
+def token_digest(token: str) -> str:
+    """SHA-256 (hex) of a recording token: what the recorder publishes instead of the token."""
+    return hashlib.sha256(str(token).encode("utf-8")).hexdigest()
+
+
+def check_recording_owner(status: dict, token: str, action: str) -> None:
+    """Refuse ``action`` (e.g. "teacher run") while the recorder (its ``status``: the JSON of
+    ``/lfd/recorder/status``) records for another caller: ``token`` must be the one its
+    ``/lfd/start_recording`` returned. Idle recorder: anything passes."""
+    if not status or status.get("state") != "recording":
+        return
+    digest = status.get("token_sha256")
+    if digest and token and secrets.compare_digest(token_digest(token), str(digest)):
+        return
+    why = ("the request carries no recording_token" if not token
+           else "the request's recording_token is not this recording's")
+    raise DataError(f"{action} refused: the recorder is recording {status.get('demo_id')!r} for another caller ({why}); "
+                    f"pass the token /lfd/start_recording returned, or wait for its /lfd/stop_recording")

@@ -37,7 +37,10 @@ Action ``/lfd/execute_trajectory`` (lfd_msgs/action/ExecuteTrajectory): feedback
   the trajectory time elapsed, result = final joint state; cancel = stop (hold at once).
 Services ``/lfd/stop`` (std_srvs/Trigger: hold at once, ends any trajectory or teacher run),
   ``/lfd/reset_scene`` (lfd_msgs/srv/ResetScene), ``/lfd/run_teacher`` (lfd_msgs/srv/RunTeacher:
-  :func:`lfd_sim_bridge.teacher.scripted_demonstration` executed in the sim; answers when done).
+  :func:`lfd_sim_bridge.teacher.scripted_demonstration` executed in the sim; answers when done;
+  refused while the recorder records for another caller: during a recording the request must carry
+  the ``recording_token`` that ``/lfd/start_recording`` returned, checked against the digest on the
+  recorder's latched ``/lfd/recorder/status``, which also refuses ``/lfd/reset_scene`` outright).
 
 Parameters: ``scene`` (built-in name or YAML path), ``physics_hz`` (240), ``joint_state_hz``
 (50), ``fiducial_hz`` (5), ``ground_truth_hz`` (0 = the same as ``fiducial_hz``), ``gui`` (false),
@@ -400,12 +403,18 @@ class SimBridgeNode(Node):
         try:
             from lfd_sim_bridge.teacher import scripted_demonstration
 
-            from lfd_data.checks import check_number, check_request_numbers, check_seed
+            from lfd_data.checks import check_number, check_recording_owner, check_request_numbers, check_seed
 
             check_request_numbers(request)
             seed = check_seed(request.seed, default_marker=None) if request.seed else self.seed
             rng = np.random.default_rng(seed)
             speed = check_number(request.speed, "speed", maximum=MAX_TEACHER_SPEED) if request.speed > 0 else 1.0
+            try:   # while the recorder records, only its caller (who holds the recording's token) may teach
+                check_recording_owner(self._recorder, request.recording_token, "teacher run")
+            except DataError as exc:
+                response.message = str(exc)
+                self.get_logger().warning(response.message)
+                return response
             if request.task_name in CLOSED_LOOP_TASKS:
                 return self._run_closed_loop_teacher(request, response, rng, seed, speed, stop)
             with self._lock:

@@ -370,7 +370,8 @@ def run(args: argparse.Namespace) -> int:
             recording[:] = [demo_id]
             try:
                 t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed,
-                                                          seed=seed, from_current_state=bool(args.correction or args.correction_after)),
+                                                          seed=seed, from_current_state=bool(args.correction or args.correction_after),
+                                                          recording_token=r.recording_token),   # this recording's owner
                           args.timeout, watch)
             except RecordingFault as fault:   # stop the robot, keep what was recorded, say what happened
                 raise RuntimeError(f"{demo_id}: {fault}; {_stop_after_fault(node, names, procs, halt, stop_rec)}") from None

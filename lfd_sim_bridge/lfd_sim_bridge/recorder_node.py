@@ -13,7 +13,10 @@ and ``/lfd/active_arm`` (std_msgs/UInt8). Services:
   ``/fiducials`` sighting of each object from before the start, which the demonstration uses
   until the object is seen again): a crash of this process leaves a readable bag (every chunk
   but the last, at most ``CHUNK_SECONDS`` = 1 s of recording, is on disk) that ``lfd bag repair``
-  completes.
+  completes. The answer carries a random ``recording_token``, this caller's alone: the
+  status topic (below) carries only its SHA-256, and the sim bridge refuses a ``/lfd/run_teacher``
+  during the recording that does not carry the token (:func:`lfd_data.checks.check_recording_owner`),
+  so a second client cannot move the robot under someone else's demonstration.
 - ``/lfd/stop_recording`` (lfd_msgs/srv/StopRecording): takes the messages the robot sent before
   the call that are still queued (until a joint state, and a ``/fiducials`` message, sent later
   arrives, or none sent before the call arrived for 3 s, resp. 1 s), then builds the
@@ -76,7 +79,7 @@ from lfd_msgs.srv import StartRecording, StopRecording
 from lfd_sim_bridge import recording as rec
 
 
-STATUS_TOPIC = "/lfd/recorder/status"   # std_msgs/String, JSON: {"state": "idle"|"recording", "demo_id", "bag_path", "fault"}
+STATUS_TOPIC = "/lfd/recorder/status"   # std_msgs/String, JSON: {"state": "idle"|"recording", "demo_id", "bag_path", "token_sha256", "fault"}
 HUNG_FACTOR = 10.0   # joint states silent this many joint_state_timeouts with their publisher still there: hung
 DRAIN_IDLE_S = 3.0   # stop: give up draining when no joint state sent before the call arrived for this long
 FIDUCIAL_DRAIN_IDLE_S = 1.0   # the same for /fiducials (5-10 Hz; a robot may send none when it sees nothing)
@@ -131,7 +134,8 @@ class DemoRecorderNode(Node):
     # -- faults -----------------------------------------------------------------------------
     def _publish_status(self) -> None:
         s = self._session
-        state = {"state": "idle"} if s is None else {"state": "recording", "demo_id": s["demo_id"], "bag_path": str(s["path"])}
+        state = {"state": "idle"} if s is None else {"state": "recording", "demo_id": s["demo_id"], "bag_path": str(s["path"]),
+                                                     "token_sha256": s["token_sha256"]}
         if s is not None and s.get("fault"):
             state["fault"] = s["fault"]
         self._status_pub.publish(String(data=json.dumps(state)))
@@ -374,7 +378,11 @@ class DemoRecorderNode(Node):
             self._writer = writer
             self._last_bag_ns = 0
             self._last_raw_js_ns = -(2**62)
+            from lfd_data.checks import new_recording_token, token_digest
+
+            token = new_recording_token()   # the caller's alone; the status topic carries its digest
             session = {"demo_id": demo_id, "task": request.task_name, "start_ns": start_ns, "object_ids": object_ids,
+                       "token_sha256": token_digest(token),
                        "start_wall_ns": time.time_ns(), "started": False, "pending_arms": [], "anchor": self._latest_js_msg,
                        "last_js_mono": time.monotonic(),
                        "initial_arm": int(request.active_arm), "is_correction": bool(request.is_correction),
@@ -392,7 +400,7 @@ class DemoRecorderNode(Node):
             self._last_bag_ns = start_ns
             self._session = session
             self._used_ids.add(demo_id)
-            response.success, response.bag_path = True, str(path)
+            response.success, response.bag_path, response.recording_token = True, str(path), token
             response.message = f"recording {demo_id!r} into {path}"
             self.get_logger().info(response.message)
             self._publish_status()

@@ -325,11 +325,30 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
                                  required_objects=["red_block", "green_block"], active_arm=0)
     r = _start_when_seen(ros_node, start, req)
     assert r.success, r.message
-    import rclpy
+    import hashlib
+    import json
 
-    fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", variant="fast", seed=5))
+    import rclpy
+    from rclpy.qos import DurabilityPolicy
+    from std_msgs.msg import String
+
+    # only this caller, holding the recording's token, may run the teacher under the recording;
+    # the latched status shows the token's digest, never the token
+    status = []
+    ros_node.create_subscription(String, "/lfd/recorder/status", lambda m: status.append(json.loads(m.data)),
+                                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    assert spin_until(ros_node, lambda: status and status[-1]["state"] == "recording", 10), status
+    assert len(r.recording_token) == 32 and r.recording_token not in json.dumps(status[-1])
+    assert status[-1]["token_sha256"] == hashlib.sha256(r.recording_token.encode()).hexdigest()
+    spin_until(ros_node, None, 1.0)   # the bridge's own subscription has it too
+    for token, why in (("", "carries no recording_token"), ("0" * 32, "is not this recording's")):
+        other = call_service(ros_node, teach, RunTeacher.Request(task_name="pick_and_place", recording_token=token), 20)
+        assert not other.success and "recording 'sim_demo_01' for another caller" in other.message, other.message
+        assert why in other.message, other.message
+    fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", variant="fast", seed=5,
+                                              recording_token=r.recording_token))
     spin_until(ros_node, None, 0.5)
-    busy = call_service(ros_node, teach, RunTeacher.Request(task_name="pick_and_place"), 20)
+    busy = call_service(ros_node, teach, RunTeacher.Request(task_name="pick_and_place", recording_token=r.recording_token), 20)
     assert not busy.success and "busy with teacher" in busy.message              # one teacher at a time
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=120)
     t = fut.result()
