@@ -14,6 +14,7 @@ import pathlib
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -221,6 +222,76 @@ def test_ctrl_c_and_a_closed_pipe_end_commands_quietly():
     assert proc.stdout.startswith("bag:") and proc.stderr == "", proc.stderr
 
 
+def short_and_malformed_messages():
+    """(a 2-step demonstration message, {what is wrong: (message with wrong dimensions, expected error)})
+    from the shipped pp_01."""
+    from lfd_data import bags, conversions
+
+    def msg():
+        return conversions.demonstration_to_msg(bags.read_demonstration(PP / "pp_01"))
+
+    short = msg()
+    short.demo_id, short.steps, short.arm_switches = "short", short.steps[:2], []
+    wrong = {}
+    m = msg()
+    m.steps[3].joint_state.position = list(m.steps[3].joint_state.position)[:-1]
+    wrong["joint positions"] = (m, r"demonstration 'pp_01' step 3: \d+ joint positions for \d+ joint names")
+    m = msg()
+    m.steps[4].joint_state.name, m.steps[4].joint_state.position = ["x"], [0.0]
+    wrong["joint names"] = (m, r"demonstration 'pp_01' step 4: joint names \['x'\] differ from step 0's")
+    m = msg()
+    m.steps[5].object_poses = m.steps[5].object_poses[:1]
+    wrong["object poses"] = (m, r"demonstration 'pp_01' step 5: 1 object poses for 2 objects")
+    m = msg()
+    m.marker_ids = [1]
+    wrong["marker ids"] = (m, r"demonstration 'pp_01': 1 marker ids for 2 objects")
+    return short, wrong
+
+
+def test_demonstrations_with_wrong_dimensions_are_refused_naming_the_step():
+    from lfd_data import conversions
+
+    _, wrong = short_and_malformed_messages()
+    for what, (m, match) in wrong.items():
+        with pytest.raises(DataError, match=match):
+            conversions.demonstration_from_msg(m).validate()
+
+
+@pytest.fixture(scope="module")
+def bad_bags(tmp_path_factory):
+    """Bag folders as a crash, a copy or a user can leave them: an empty (0-byte) and a garbage
+    .mcap beside a valid metadata.yaml, a folder that holds no bag, a 2-step demonstration."""
+    import shutil
+
+    from lfd_data import bags, conversions
+
+    w = tmp_path_factory.mktemp("bad_bags")
+    for kind, data in (("empty", b""), ("garbage", bytes(range(256)) * 20)):
+        (w / kind / "pp_01").mkdir(parents=True)
+        shutil.copy(PP / "pp_01" / "metadata.yaml", w / kind / "pp_01")
+        (w / kind / "pp_01" / "pp_01.mcap").write_bytes(data)
+    (w / "no_bags" / "notes").mkdir(parents=True)
+    short, _ = short_and_malformed_messages()
+    bags.write_demonstration_bag(w / "short" / "short", conversions.demonstration_from_msg(short))
+    return w
+
+
+BAD_BAGS = {"empty": "cannot read bag", "garbage": "cannot read bag", "no_bags": "holds no bag folders",
+            "short": "demonstration 'short' has 2 steps; at least 5 are needed"}
+
+
+@pytest.mark.parametrize("command, status", [("segment", 2), ("learn", 1)])
+@pytest.mark.parametrize("kind", sorted(BAD_BAGS))
+def test_empty_malformed_and_too_short_bags_are_refused_in_one_line(bad_bags, tmp_path, capsys, kind, command, status):
+    before = snapshot(bad_bags)
+    out = tmp_path / ("seg.json" if command == "segment" else "model")
+    rc, _, err = lfd(capsys, command, bad_bags / kind, "--out", out, "--chains", "1", "--iterations", "5")
+    # one line naming the problem (lfd learn's progress lines before it aside), the last one
+    problems = [x for x in err.strip().splitlines() if x.startswith(f"lfd {command}")]
+    assert len(problems) == 1 and BAD_BAGS[kind] in problems[0] and err.strip().endswith(problems[0]), err
+    assert "Traceback" not in err and rc == status and not out.exists() and snapshot(bad_bags) == before
+
+
 # -- services and actions over DDS --------------------------------------------------------------
 INT_LIMITS = {"int8": (-2**7, 2**7 - 1), "int16": (-2**15, 2**15 - 1), "int32": (-2**31, 2**31 - 1),
               "int64": (-2**63, 2**63 - 1), "uint8": (0, 255), "uint16": (0, 2**16 - 1), "uint32": (0, 2**32 - 1),
@@ -252,7 +323,7 @@ NODES = [  # package, executable, parameters, services it serves (the actions re
 
 
 @pytest.mark.integration
-def test_every_service_survives_every_numeric_field_at_its_extremes(ros_node, start_node, tmp_path):
+def test_every_service_survives_every_numeric_field_at_its_extremes(ros_node, start_node, tmp_path, bad_bags):
     """Every numeric request field at negative / zero / huge / non-finite values: an answer
     (refused with a message, or a harmless success), never a dead node; then the seed of the
     issue (-12345, which killed segmentation_node) and a path-traversing demo id are refused."""
@@ -295,6 +366,29 @@ def test_every_service_survives_every_numeric_field_at_its_extremes(ros_node, st
     replay = ros_node.create_client(srv.Replay, "/lfd/replay")
     res = call_service(ros_node, replay, srv.Replay.Request(model_dir=str(tmp_path / "no_model"), method="wrong"), 30)
     assert not res.success and "unknown method 'wrong'" in res.message
+    # demonstrations with wrong dimensions, too short, a garbage bag; objects the scene does not have
+    import re
+
+    short, wrong = short_and_malformed_messages()
+    m, match = wrong["joint positions"]
+    res = call_service(ros_node, seg, srv.SegmentDemonstrations.Request(demonstrations=[m]), 30)
+    assert not res.success and re.search(match, res.message), res.message
+    res = call_service(ros_node, seg, srv.SegmentDemonstrations.Request(demonstrations=[short]), 30)
+    assert not res.success and "demonstration 'short' has 2 steps; at least 5 are needed" in res.message, res.message
+    res = call_service(ros_node, seg, srv.SegmentDemonstrations.Request(bag_paths=[str(bad_bags / "garbage")]), 30)
+    assert not res.success and "cannot read bag" in res.message, res.message
+    res = call_service(ros_node, rec, srv.StartRecording.Request(task_name="pick_and_place", required_objects=["ghost"]), 30)
+    assert not res.success and "task objects ['ghost'] have not been seen" in res.message and "ghost: not detected" in res.message
+    from lfd_msgs.msg import SceneObject
+
+    reset = ros_node.create_client(srv.ResetScene, "/lfd/reset_scene")
+    deadline = time.monotonic() + 20
+    while True:   # (the bridge may not have the recorder's "idle" after the stop above yet)
+        res = call_service(ros_node, reset, srv.ResetScene.Request(objects=[SceneObject(object_id="ghost")]), 30)
+        if "the recorder is recording" not in res.message or time.monotonic() > deadline:
+            break
+        time.sleep(0.5)
+    assert not res.success and "has no object 'ghost' (objects: red_block, green_block)" in res.message, res.message
     assert all(p.alive() for p in procs)
     for p in procs:   # all at once (the fixture then finds them stopped)
         os.killpg(p.proc.pid, signal.SIGINT)

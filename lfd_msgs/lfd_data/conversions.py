@@ -115,10 +115,16 @@ def demonstration_from_msg(m) -> Demonstration:
     n = len(m.object_ids)
     start_ns = time_from_msg(m.header.stamp)
     steps = list(m.steps)
+    joint_names = list(steps[0].joint_state.name) if steps else []
     for t, s in enumerate(steps):
         if len(s.object_poses) != n:
             raise DataError(f"demonstration {name!r} step {t}: {len(s.object_poses)} object poses for {n} objects")
-    joint_names = list(steps[0].joint_state.name) if steps else []
+        if list(s.joint_state.name) != joint_names:
+            raise DataError(f"demonstration {name!r} step {t}: joint names {list(s.joint_state.name)} differ from "
+                            f"step 0's ({len(joint_names)} joints)")
+        if len(s.joint_state.position) != len(joint_names):
+            raise DataError(f"demonstration {name!r} step {t}: {len(s.joint_state.position)} joint positions "
+                            f"for {len(joint_names)} joint names")
     return Demonstration(
         demo_id=m.demo_id,
         task_name=m.task_name,
