@@ -257,6 +257,34 @@ def test_demonstrations_with_wrong_dimensions_are_refused_naming_the_step():
             conversions.demonstration_from_msg(m).validate()
 
 
+def test_arm_trajectories_with_nan_wrong_dimensions_or_bad_times_are_refused():
+    """What the bridge checks before an arm moves (topic commands and /lfd/execute_trajectory goals)."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from lfd_sim_bridge.bridge_node import trajectory_arrays
+
+    joints = [f"j{i}" for i in range(7)]
+
+    def traj(points, names=joints):
+        return JointTrajectory(joint_names=names, points=[JointTrajectoryPoint(
+            positions=q, time_from_start=Duration(sec=int(t), nanosec=int(round(t % 1 * 1e9)))) for t, q in points])
+
+    good = [(0.0, [0.0] * 7), (0.5, [0.1] * 7)]
+    times, q = trajectory_arrays(traj(good), joints)
+    assert times.tolist() == [0.0, 0.5] and q.shape == (2, 7)
+    cases = [
+        (traj([(0.0, [0.0] * 7), (0.5, [math.nan] + [0.1] * 6)]), "trajectory has NaN or infinite values"),
+        (traj([(0.0, [0.0] * 7), (0.5, [0.1] * 6)]), "trajectory point 1 has 6 positions for 7 joints"),
+        (traj(good, joints[:6]), r"trajectory lacks joints \['j6'\]"),
+        (traj([]), "trajectory has no points"),
+        (traj([(0.5, [0.0] * 7), (0.5, [0.1] * 7)]), "times_from_start must be >= 0 and strictly increasing"),
+    ]
+    for msg, match in cases:
+        with pytest.raises(DataError, match=match):
+            trajectory_arrays(msg, joints)
+
+
 @pytest.fixture(scope="module")
 def bad_bags(tmp_path_factory):
     """Bag folders as a crash, a copy or a user can leave them: an empty (0-byte) and a garbage
