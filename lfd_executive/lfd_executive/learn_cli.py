@@ -7,6 +7,7 @@ import time
 
 from lfd_data import DataError
 from lfd_data.bags import load_demonstrations
+from lfd_segmentation.cli import add_executor_arguments, executor_fields
 from lfd_segmentation.config import parse_settings
 
 from lfd_executive.learning import LearningCancelled, LearningConfig, LearningProgress, learn_task, write_model
@@ -20,6 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=1000, help="sweeps per chain (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="master seed (reported; same seed, same model)")
     p.add_argument("--jobs", type=int, default=0, help="parallel chain processes (default: all cores)")
+    add_executor_arguments(p)
     p.add_argument("--frame-threshold", type=float, default=0.0, help="frame clustering distance in metres (default: lfd_frames')")
     p.add_argument("--segmentation", action="append", default=[], metavar="NAME=VALUE",
                    help="a BP-AR-HMM model setting, repeatable (lfd_segmentation.config.MODEL_PARAMETERS), e.g. "
@@ -54,17 +56,21 @@ def run(args: argparse.Namespace) -> int:
         from lfd_executive.learning import check_model_dir
 
         settings = parse_settings(args.segmentation)
+        where = executor_fields(args)
         # everything checked before learning: the settings, the budget, and that the model can be written
         SegmentationConfig(**{**settings, "chains": args.chains, "iterations": args.iterations, "seed": args.seed,
-                              "jobs": args.jobs}).check()
+                              "jobs": args.jobs, **where}).check()
         check_number(args.frame_threshold, "--frame-threshold (m)", minimum=0.0)
         check_model_dir(args.out, overwrite=args.overwrite)
         demos = load_demonstrations(args.bags)
         config = LearningConfig(chains=args.chains, iterations=args.iterations, seed=args.seed, jobs=args.jobs,
-                                frame_threshold=args.frame_threshold, segmentation=settings)
+                                frame_threshold=args.frame_threshold,
+                                segmentation={**settings, **(where if where["executor"] != "local" else {})})
         print(f"learning from {len(demos)} demonstrations ({', '.join(d.demo_id for d in demos)}); "
               f"{config.chains} chains x {config.iterations} iterations, seed {config.seed}"
-              + "".join(f", {k}={v}" for k, v in settings.items()), file=sys.stderr)
+              + "".join(f", {k}={v}" for k, v in settings.items())
+              + (f"; chains on Dask ({where['cluster'] or 'a local cluster'})" if where["executor"] == "dask" else ""),
+              file=sys.stderr)
         bar = ProgressBar()
         model = learn_task(demos, config, progress=bar)
         root = write_model(model, args.out, overwrite=args.overwrite, progress=bar)

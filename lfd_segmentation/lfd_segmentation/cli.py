@@ -24,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--iterations", type=int, default=d.iterations, help=f"sweeps per chain (default {d.iterations})")
     p.add_argument("--seed", type=int, default=d.seed, help=f"master seed (default {d.seed})")
     p.add_argument("--jobs", type=int, default=d.jobs, help="worker processes (default: one per CPU core)")
+    add_executor_arguments(p)
     p.add_argument("--ar-order", type=int, default=d.ar_order, help=f"VAR order r (default {d.ar_order})")
     p.add_argument("--smoothing-radius", type=int, default=d.smoothing_radius,
                    help=f"moving-average radius before segmenting (default {d.smoothing_radius})")
@@ -34,6 +35,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot", metavar="FIG.png", help="write a Figure-4.4-style plot")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
+
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    """--executor / --cluster: where the MCMC chains run (lfd_segmentation.executors)."""
+    p.add_argument("--executor", choices=("local", "dask"), default=None,
+                   help="where the chains run: 'local' worker processes (default) or a Dask cluster")
+    p.add_argument("--cluster", default="", metavar="ADDRESS",
+                   help="Dask scheduler address, e.g. tcp://host:8786 (implies --executor dask); with --executor dask "
+                        "and no address: a local Dask cluster of --jobs worker processes")
+
+
+def executor_fields(args: argparse.Namespace) -> dict:
+    """SegmentationConfig fields from --executor / --cluster."""
+    return {"executor": args.executor or ("dask" if args.cluster else "local"), "cluster": args.cluster}
 
 
 class ProgressBar:
@@ -87,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg = SegmentationConfig(**{"chains": args.chains, "iterations": args.iterations, "seed": args.seed, "jobs": args.jobs,
                                     "ar_order": args.ar_order, "smoothing_radius": args.smoothing_radius,
-                                    **parse_settings(args.segmentation)})
+                                    **executor_fields(args), **parse_settings(args.segmentation)})
         cfg.check()
         from lfd_data.atomic import check_output_file
 

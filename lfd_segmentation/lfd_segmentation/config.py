@@ -42,6 +42,8 @@ class SegmentationConfig:
     iterations: int = 1000           # sweeps per chain (thesis: 1000)
     seed: int = 0                    # master seed; chain c gets its own seed derived from it (reported)
     jobs: int = 0                    # worker processes (0 = one per CPU core, at most `chains`)
+    executor: str = "local"          # where the chains run: "local" (worker processes here) or "dask" (executors.py)
+    cluster: str = ""                # executor "dask": scheduler address (tcp://host:8786); "" = a LocalCluster of `jobs`
     # -- model --------------------------------------------------------------------------------
     ar_order: int = 1                # r of the VAR(r) emissions (thesis: 1)
     affine: bool = False             # add a constant term to each VAR mode (not in the thesis' setting)
@@ -112,6 +114,8 @@ class SegmentationConfig:
             raise DataError("initial_blocks must be >= 1")
         if self.jobs < 0:
             raise DataError(f"jobs must be >= 0 (0 = one per CPU core; got {self.jobs})")
+        from lfd_segmentation.executors import check_executor
+        check_executor(self.executor, self.cluster)
         if self.smoothing_radius < 0:
             raise DataError(f"smoothing_radius must be >= 0 (0 = no smoothing; got {self.smoothing_radius})")
         if not 0 <= self.seed < 2**63:

@@ -182,7 +182,10 @@ def run_problems(problems: list[Problem], config: SegmentationConfig, progress: 
 
     results: dict = {}
     jobs = config.jobs if config.jobs > 0 else _default_jobs(total)
-    if jobs <= 1 or total == 1:
+    if config.executor == "dask":   # a Dask cluster (executors.py): the same tasks, the same seeds, the same result
+        from lfd_segmentation.executors import run_tasks_dask
+        results = run_tasks_dask(tasks, config.cluster, jobs, emit, done_count, cancel)
+    elif jobs <= 1 or total == 1:
         for t in tasks:
             task_id = t[0]
             cfg = SegmentationConfig.from_dict(t[3])

@@ -35,6 +35,7 @@ from lfd_segmentation.sampler import SegmentationCancelled
 
 _DEFAULTS = SegmentationConfig()
 _PARAMS = {"chains": _DEFAULTS.chains, "iterations": _DEFAULTS.iterations, "jobs": _DEFAULTS.jobs, "seed": _DEFAULTS.seed,
+           "executor": _DEFAULTS.executor, "cluster": _DEFAULTS.cluster,   # where the chains run (executors.py)
            **parameter_defaults(), "progress_every": _DEFAULTS.progress_every}
 
 
@@ -73,6 +74,7 @@ class SegmentationNode(Node):
             {**{n: p[n] for n in MODEL_PARAMETERS}, **parse_settings(getattr(request, "settings", []))},
             chains=int(request.chains or p["chains"]), iterations=int(request.iterations or p["iterations"]),
             seed=int(p["seed"] if request.seed == -1 else request.seed), jobs=int(p["jobs"]),
+            executor=str(p["executor"]), cluster=str(p["cluster"]),
             progress_every=max(1, int(p["progress_every"])))
 
     def _demos(self, request):
