@@ -529,6 +529,44 @@ def default_bags(root: pathlib.Path) -> tuple[list[pathlib.Path], list[pathlib.P
     return demos, corr
 
 
+def correction_contingencies(corrections, root: pathlib.Path) -> dict[str, str]:
+    """{contingency: demo id} of the correction demonstrations that start in a correction
+    configuration of bags/table_assembly/configurations.yaml (``CORRECTIONS``): the leg's position
+    relative to the tabletop at the first step within 5 cm of the configuration's and its axis
+    within 15 deg (a frame-free comparison: demonstrations are in the torso frame, configurations
+    in the world's)."""
+    import math
+
+    from lfd_data.geometry import quat_to_matrix
+    from lfd_sim_bridge.scene import load_configurations
+
+    def axis_angle(q, yaw):   # the lying leg's axis (its z) in the table's plane, relative to the tabletop, mod 180 deg
+        a = quat_to_matrix(np.asarray(q, float))[:, 2]
+        return math.degrees(math.atan2(a[1], a[0]) - yaw) % 180.0
+
+    _, configs = load_configurations(root / "bags" / TASK / "configurations.yaml")
+
+    def rel(top_xy, yaw, leg_xy):
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        d = np.asarray(leg_xy, float) - np.asarray(top_xy, float)
+        return np.array([c * d[0] + s_ * d[1], -s_ * d[0] + c * d[1]])
+
+    found = {}
+    for d in corrections:
+        top, leg = d.object_pose("tabletop", 0), d.object_pose("leg", 0)
+        q = top[3:]
+        yaw = 2.0 * math.atan2(q[2], q[3])
+        here, turn = rel(top[:2], yaw, leg[:2]), axis_angle(leg[3:], yaw)
+        for name, i in CORRECTIONS.items():
+            c = configs[i]
+            yaw_c = math.radians(float(c["tabletop"].get("yaw_deg", 0.0)))
+            there = rel(c["tabletop"]["position"][:2], yaw_c, c["leg"]["position"][:2])
+            dturn = abs(turn - axis_angle(c["leg"]["quaternion"], yaw_c))
+            if float(np.linalg.norm(here - there)) <= 0.05 and min(dturn, 180.0 - dturn) <= 15.0:
+                found.setdefault(name, d.demo_id)
+    return found
+
+
 def learn(demos, out_dir, *, seed: int, chains: int, iterations: int, jobs: int = 1, segmentation=None, log=print):
     """Algorithm 5 steps 1-4 on ``demos``; the model written to ``out_dir`` (with its FSA pictures)."""
     from lfd_executive.learning import LearningConfig, learn_task, write_model
@@ -680,6 +718,22 @@ def run(args) -> int:
     demos = [d for d in loaded if not d.is_correction]
     corrections = [d for d in loaded if d.is_correction]
     need_ic = "fsa-ic" in columns
+    recorded_here = []
+    if need_ic and getattr(args, "corrections", "bags") != "live" and not args.model:
+        covered = correction_contingencies(corrections, root)
+        missing = [g for g in CORRECTIONS if g not in covered]
+        if missing:
+            # a contingency without a shipped correction bag (bags/README.md: the far-leg correction
+            # failed in every bridge recording): the teacher's correction recorded in-process, the
+            # same way (the nominal grasp first, then the correction from that state)
+            print(f"lfd demo: no correction bag for {', '.join(missing)} (have: "
+                  f"{', '.join(f'{g} {d}' for g, d in covered.items()) or 'none'}); recording the teacher's "
+                  f"correction in-process into {out / 'corrections'}", flush=True)
+            paths = record_demonstration_set(out / "corrections", seed=args.seed, corrections=True,
+                                             only=[CORRECTIONS[g] for g in missing], log=lambda s: print("  " + s, flush=True))
+            more = load_demonstrations(paths)
+            corrections += more
+            recorded_here = [d.demo_id for d in more]
     if need_ic and not corrections and getattr(args, "corrections", "bags") != "live":
         raise DataError("FSA-IC needs correction demonstrations (is_correction) among the bags; none found")
     print(f"lfd demo: table_assembly, seed {args.seed}, {len(demos)} demonstrations, {len(corrections)} corrections, "
@@ -706,7 +760,9 @@ def run(args) -> int:
     kin = Pr2Kinematics()
     info = {"task": TASK, "seed": args.seed, "chains": args.chains, "iterations": args.iterations,
             "demonstrations": [d.demo_id for d in demos], "corrections": [d.demo_id for d in corrections],
-            "corrections_source": "correction bags" if live_info is None else "live: interrupt, the teacher's correction, relearn",
+            "corrections_source": ("live: interrupt, the teacher's correction, relearn" if live_info is not None else
+                                   "correction bags" + (f" and, recorded in-process by the teacher, {', '.join(recorded_here)}"
+                                                        if recorded_here else "")),
             "live_corrections": live_info, "perception": PERCEPTION,
             "configurations": str(args.configurations or NOVEL)}
     for t in trials:

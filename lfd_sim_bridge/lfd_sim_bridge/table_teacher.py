@@ -59,6 +59,7 @@ SHOULDER_Y = 0.188          # shoulder pan axes at torso (0, +-0.188)
 SEARCH_GROWTH = 0.0025      # m of spiral radius per revolution
 SEARCH_MAX_RADIUS = 0.014
 HALF_TURN = np.pi
+TIGHT_OVERTURN = np.radians(10.0)   # rad: how far the last turn goes past tight (the hand slips a little)
 
 
 class _Ctx:
@@ -463,7 +464,10 @@ def _switch_arms(ctx, a, b) -> Iterator[ArmMotion]:
 
 def _screw_in(ctx, b) -> Iterator[ArmMotion]:
     """Half turns of the wrist roll (about the tool's x axis, pointing down: clockwise seen from
-    above), the hand following the thread down by half the pitch each, until the leg is tight."""
+    above), the hand following the thread down by half the pitch each, until the leg is tight.
+    The last turn stops just past tight (the rest of the thread plus ``TIGHT_OVERTURN``), as a
+    person stops turning when it is tight: turning a tight leg on by up to a half turn swung the
+    tabletop with it (the pads drag it by friction; measured: 24 cm, off the table)."""
     sim, rng = ctx.sim, ctx.rng
     screw = sim.table_assembly.screw
     half = rng.uniform(1.0, 1.4) / ctx.speed
@@ -472,14 +476,16 @@ def _screw_in(ctx, b) -> Iterator[ArmMotion]:
             return
         if not screw.state.engaged:
             raise TeacherError("table_assembly: the screw came out of the hole while turning")
+        rest = 2 * np.pi * max(screw.screw_length - screw.state.depth, 0.0) / ta.PITCH + TIGHT_OVERTURN
+        turn = min(HALF_TURN, rest)
         q = ctx.q(b)
-        pose = _with_z(ctx.kin.fk(b, q), -ta.PITCH / 2)
+        pose = _with_z(ctx.kin.fk(b, q), -ta.PITCH * turn / (2 * np.pi))
         res = ctx.kin.ik(b, pose, q, pos_tol=0.001, rot_tol_deg=0.5, restarts=0)
         if not res.ok:
             raise TeacherError("table_assembly: the screwing hand cannot follow the thread down")
         q1 = res.q.copy()
-        q1[6] += HALF_TURN
-        yield ctx.joint_motion(b, q1, half, 0.0, "screw")
+        q1[6] += turn
+        yield ctx.joint_motion(b, q1, max(half * turn / HALF_TURN, 0.4 / ctx.speed), 0.0, "screw")
     if not screw.state.tight:
         raise TeacherError(f"table_assembly: the leg is not tight after {screw.state.turns:.1f} turns")
 

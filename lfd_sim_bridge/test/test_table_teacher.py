@@ -74,6 +74,9 @@ def test_corrections_recover_from_the_contingencies_and_the_task_is_completed(co
         v = ta.judge(sim)
         assert v.success, (v, sim.table_assembly.screw.state.events)
         assert sim.table_assembly.screw.state.tight
+        # the last turn stops at tight: turning a tight leg on swung the tabletop with it (24 cm)
+        moved = sim.world_object_poses()[ta.TABLETOP_ID][:2] - np.asarray(configs[config]["tabletop"]["position"][:2])
+        assert np.linalg.norm(moved) < 0.08
 
 
 def test_teacher_refuses_what_it_cannot_do():
