@@ -127,6 +127,7 @@ CONFIGURATIONS = {
     "below_table": ("configurations:\n  - {red_block: {position: [0.6, 0.2, 0.70], yaw_deg: 0}}\n",
                     "below the table top"),
     "empty": ("configurations: []\n", "the list 'configurations' is empty"),
+    "unknown_object": ("configurations:\n  - {unicorn: {position: [0.6, 0.1]}}\n", "has no object 'unicorn'"),
 }
 
 
