@@ -27,7 +27,12 @@ pick-and-place and whiteboard bags, see benchmarks/eval_robot_segmentation.py):
 
 The S0 scale can be resampled the same way (``resample_sigma_scale``, Rasmussen 2000's hierarchical
 Wishart scale), but on the nearly deterministic robot data it runs away to its lower bound and every
-demonstration gets its own categories (measured), so it is off.
+demonstration gets its own categories (measured), so it is off. So is ``resample_nu``, the IW's degrees of
+freedom under a hyperprior (Rasmussen 2000 resamples the Wishart's degrees of freedom too): given the modes'
+Sigma_k, nu always prefers a weaker prior than the current one (the modes' noise is 10-500 times below the
+first-difference variance), so it runs to the bottom of its grid, nu = d + 1.1, and pick-and-place falls
+apart into per-configuration categories (shared 0.33, 14 categories; resampling S0's scale as well: 0.27,
+23 categories; issue 11 notes, helper S).
 """
 from __future__ import annotations
 
@@ -69,6 +74,10 @@ class SegmentationConfig:
     sigma_scale_prior: tuple = (1.0, 0.5)
     resample_k_precision: bool = True
     k_precision_prior: tuple = (1.0, 1.0)
+    # nu too (sampler.Chain._sample_nu): the IW's degrees of freedom nu = d + 1 + e, the excess e drawn given the
+    # modes' Sigma_k from a Gamma(shape, rate) hyperprior discretised on a log grid (nu_offset: its starting value)
+    resample_nu: bool = False
+    nu_excess_prior: tuple = (1.0, 1.0)
     # -- moves --------------------------------------------------------------------------------
     initial_blocks: int = 2          # initial mode sequence: this many blocks per sequence, unique labels
     data_driven_birth: bool = True   # birth proposals fitted on a random window (Hughes et al. 2012)
@@ -127,7 +136,7 @@ class SegmentationConfig:
 # SegmentationConfig fields; the MCMC budget, chains / iterations / seed / jobs, is set separately).
 MODEL_PARAMETERS = ("ar_order", "affine", "nu_offset", "sigma_scale", "k_precision", "prior_mean", "ibp_mass",
                     "transition_gamma", "sticky_kappa", "resample_hyperparameters", "resample_sigma_scale",
-                    "resample_k_precision", "split_merge", "smoothing_radius", "min_diff_std")
+                    "resample_k_precision", "resample_nu", "split_merge", "smoothing_radius", "min_diff_std")
 
 
 def parameter_defaults(names=MODEL_PARAMETERS) -> dict:

@@ -294,7 +294,8 @@ def _raw_parameters(A: np.ndarray, Sigma: np.ndarray, pp: Preprocessing, r: int,
 def _prior_record(problem: Problem, hyper: dict) -> dict:
     """The MNIW prior of the kept chain at its last sweep (as built by :func:`sampler.make_prior`, with
     the scales the chain resampled, when it did)."""
-    cfg = problem.config.replace(sigma_scale=hyper.get("sigma_scale"), k_precision=hyper.get("k_precision"))
+    cfg = problem.config.replace(sigma_scale=hyper.get("sigma_scale"), k_precision=hyper.get("k_precision"),
+                                 nu_offset=hyper.get("nu_offset"))
     m = problem.d * cfg.ar_order + int(cfg.affine)
     p = make_prior(problem.d, m, cfg, problem.S0_diag)
     return {"M": "identity" if cfg.prior_mean == "identity" else "zeros", "K": f"{cfg.k_precision} * I",
@@ -302,7 +303,7 @@ def _prior_record(problem: Problem, hyper: dict) -> dict:
             "mean_Sigma_diag": (cfg.sigma_scale * problem.S0_diag).tolist(),
             "sigma_scale": cfg.sigma_scale, "k_precision": cfg.k_precision,
             "resampled": {"sigma_scale": problem.config.resample_sigma_scale,
-                          "k_precision": problem.config.resample_k_precision}}
+                          "k_precision": problem.config.resample_k_precision, "nu": problem.config.resample_nu}}
 
 
 def finish(problem: Problem, results: list[ChainResult], next_label: int) -> tuple[FitResult, int]:

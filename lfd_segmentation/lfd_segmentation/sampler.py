@@ -97,10 +97,11 @@ class Chain:
         self.q = seqs[0].Zxy.shape[1]
         self.m = self.q - d
         self.prior = make_prior(d, self.m, config, S0_diag)
-        # the prior's scales as hyperparameters: S0 = s * S0_unit, K = c * I (see _sample_prior_scales)
+        # the prior's scales as hyperparameters: S0 = s * S0_unit, K = c * I, nu = d + 1 + e (see
+        # _sample_prior_scales); S0_unit = e * mean_unit, mean_unit = diag(cov(diff)) (the prior mean of Sigma at s = 1)
         self.s_scale = float(config.sigma_scale)
         self.c_prec = float(config.k_precision)
-        self.S0_unit = self.prior.S0 / self.s_scale
+        self.mean_unit = self.prior.S0 / (self.s_scale * (self.prior.nu - d - 1.0))
         self.Zxy = np.ascontiguousarray(np.vstack([s.Zxy for s in seqs]))
         self.off = np.concatenate([[0], np.cumsum([s.length for s in seqs])]).astype(np.int64)
         self._c0 = -0.5 * d * math.log(2.0 * math.pi)
@@ -569,6 +570,52 @@ class Chain:
         self.gamma, self.kappa = g, k
 
     PRIOR_SCALE_MIN = 1e-2
+    # support of the discretised hyperprior on the IW's excess degrees of freedom e = nu - d - 1
+    # (nu = d + 1.1 ... d + 51): a log grid, each point weighted by the Gamma density times its cell width
+    NU_EXCESS_GRID = np.geomspace(0.1, 50.0, 120)
+
+    @property
+    def S0_unit(self) -> np.ndarray:
+        """S0 at s = 1: (nu - d - 1) diag(cov(diff))."""
+        return (float(self.prior.nu) - self.d - 1.0) * self.mean_unit
+
+    def nu_excess_log_prior(self) -> np.ndarray:
+        """log of the discrete hyperprior on ``NU_EXCESS_GRID``: Gamma(shape, rate) density x cell width (the
+        grid is geometric, so the width is proportional to e), normalised."""
+        a, b = self.cfg.nu_excess_prior
+        e = self.NU_EXCESS_GRID
+        lp = a * np.log(e) - b * e
+        return lp - np.logaddexp.reduce(lp)
+
+    def _sample_nu(self, rows: np.ndarray) -> None:
+        """Gibbs draw of the IW's degrees of freedom nu = d + 1 + e given the modes' Sigma_k, with the prior
+        mean of Sigma kept (S0 = e s mean_unit, so e sets only the prior's confidence):
+
+            p(e | Sigma_{1:K}) ~ p(e) prod_k IW(Sigma_k; d + 1 + e, e s diag(cov(diff))),
+
+        exact on the grid of the discretised hyperprior (``nu_excess_log_prior``). A hyperprior on the
+        Wishart's degrees of freedom, resampled from the components, is Rasmussen's (NIPS 2000, the infinite
+        Gaussian mixture; Goerur & Rasmussen 2010 sample it the same way); here it lets the robot's data say how
+        tightly the motion categories' noise is tied to its prior mean (the toolbox fixed nu = d + 2, with the
+        advice "if oversegmenting, try d + 6")."""
+        from scipy.special import gammaln
+        d = self.d
+        e = self.NU_EXCESS_GRID
+        nu = d + 1.0 + e
+        D = self.s_scale * self.mean_unit
+        Sig = self.Sigma[rows]
+        ld_sig = float(np.sum(np.linalg.slogdet(Sig)[1]))
+        tr = float(np.einsum("ij,kji->", D, np.linalg.inv(Sig)))
+        K = len(rows)
+        ld_D = float(np.linalg.slogdet(D)[1])
+        mg = 0.25 * d * (d - 1) * math.log(math.pi) + gammaln(0.5 * nu[:, None] - 0.5 * np.arange(d)[None, :]).sum(1)
+        lp = (K * (0.5 * nu * (d * np.log(e) + ld_D) - 0.5 * nu * d * math.log(2.0) - mg)
+              - 0.5 * (nu + d + 1.0) * ld_sig - 0.5 * e * tr + self.nu_excess_log_prior())
+        w = np.exp(lp - lp.max())
+        j = int(np.searchsorted(np.cumsum(w), self.rng.random() * w.sum()))
+        j = min(j, len(e) - 1)
+        self.prior.nu = float(nu[j])
+        self.prior.S0 = self.s_scale * self.S0_unit
 
     def _truncated_gamma(self, shape: float, rate: float) -> float:
         """A Gamma(shape, rate) draw conditioned on >= PRIOR_SCALE_MIN."""
@@ -603,6 +650,8 @@ class Chain:
         rows = np.flatnonzero(self.alive & ~self.frozen)
         if len(rows) == 0:
             return
+        if cfg.resample_nu:
+            self._sample_nu(rows)
         d, m, nu = self.d, self.m, float(self.prior.nu)
         Si = np.linalg.inv(self.Sigma[rows])
         if cfg.resample_sigma_scale:
@@ -632,7 +681,7 @@ class Chain:
             self._split_merge()
         self._sample_eta()
         self._sample_theta()
-        if self.cfg.resample_sigma_scale or self.cfg.resample_k_precision:
+        if self.cfg.resample_sigma_scale or self.cfg.resample_k_precision or self.cfg.resample_nu:
             self._sample_prior_scales()
         self._sample_hyper()
         return self.log_likelihood()
@@ -647,7 +696,8 @@ class Chain:
             frozen_id={k: self.frozen_id[k] for k in used if k in self.frozen_id},
             features=[[int(k) for k in self._feats(i)] for i in range(self.N)],
             hyper={"ibp_mass_alpha": self.alpha, "transition_gamma": self.gamma, "sticky_kappa": self.kappa,
-                   "sigma_scale": self.s_scale, "k_precision": self.c_prec},
+                   "sigma_scale": self.s_scale, "k_precision": self.c_prec,
+                   "nu_offset": float(self.prior.nu) - self.d},
             accept={k: list(v) for k, v in self.accept.items()},
         )
 

@@ -18,7 +18,8 @@ from lfd_segmentation.sampler import Chain, make_prior
 N_OBJ, T_GW, Y0 = 3, 8, 0.5
 GW_CFG = SegmentationConfig(ibp_mass=1.5, transition_gamma=1.0, sticky_kappa=3.0, resample_hyperparameters=False,
                             k_precision=10.0, sigma_scale=1.0, resample_sigma_scale=True, sigma_scale_prior=(10.0, 10.0),
-                            resample_k_precision=True, k_precision_prior=(20.0, 2.0))
+                            resample_k_precision=True, k_precision_prior=(20.0, 2.0),
+                            resample_nu=True, nu_excess_prior=(20.0, 4.0))
 
 
 def _seqdata(y):
@@ -33,23 +34,29 @@ def _simulate(rng, z, A, Sig):
     return np.array(y)
 
 
-def _stats(F, z, A, Sig, s, c):
+def _stats(F, z, A, Sig, s, c, e):
     k0 = z[0][0]
     return [F.sum(1).mean(), int(np.sum(F.sum(0) > 0)), sum(int(np.sum(np.diff(zz) != 0)) for zz in z), A[k0],
-            math.log(Sig[k0]), math.log(s), math.log(c)]
+            math.log(Sig[k0]), math.log(s), math.log(c), math.log(e)]
 
 
 def _marginal_conditional(cfg, n, rng):
     """Exact draws from the prior: IBP(alpha) with no empty row, the prior's scales from their Gamma
-    hyperpriors, MNIW(M, K^-1, nu, S0) modes (d = 1), eta ~ Gamma(gamma + kappa [j = k]), uniform initial
-    mode, sticky transitions."""
+    hyperpriors, nu = d + 1 + e with e from its discretised hyperprior (S0 = e s: the prior mean of Sigma is s),
+    MNIW(M, K^-1, nu, S0) modes (d = 1), eta ~ Gamma(gamma + kappa [j = k]), uniform initial mode, sticky
+    transitions."""
     p = make_prior(1, 1, cfg.replace(sigma_scale=1.0, k_precision=1.0))
-    M, nu, S0_unit = p.M[0, 0], p.nu, p.S0[0, 0]
+    M = p.M[0, 0]
+    grid = Chain.NU_EXCESS_GRID
+    a_e, b_e = cfg.nu_excess_prior
+    w = np.exp(a_e * np.log(grid) - b_e * grid - np.max(a_e * np.log(grid) - b_e * grid))   # density x cell width
     out = []
     while len(out) < n:
         s = rng.gamma(cfg.sigma_scale_prior[0], 1.0 / cfg.sigma_scale_prior[1])
         K = rng.gamma(cfg.k_precision_prior[0], 1.0 / cfg.k_precision_prior[1])
-        S0 = s * S0_unit
+        e = float(rng.choice(grid, p=w / w.sum()))
+        nu = 2.0 + e
+        S0 = s * e
         m, rows = [], []
         for i in range(1, N_OBJ + 1):
             r = [k for k in range(len(m)) if rng.random() < m[k] / i]
@@ -78,7 +85,7 @@ def _marginal_conditional(cfg, n, rng):
                 a = min(int(np.searchsorted(C[a], rng.random())), nf - 1)
                 zz.append(a)
             z.append(f[np.array(zz)])
-        out.append(_stats(F, z, A, Sig, s, K))
+        out.append(_stats(F, z, A, Sig, s, K, e))
     return np.array(out)
 
 
@@ -95,16 +102,17 @@ def _successive_conditional(cfg, n, seed, burn=150):
         ch._compute_ll(np.flatnonzero(ch.alive))
         ch._seq_ll = None
         if it >= burn:
-            out.append(_stats(ch.F, ch.z, ch.A[:, 0, 0], ch.Sigma[:, 0, 0], ch.s_scale, ch.c_prec))
+            out.append(_stats(ch.F, ch.z, ch.A[:, 0, 0], ch.Sigma[:, 0, 0], ch.s_scale, ch.c_prec, ch.prior.nu - 2.0))
     return np.array(out), ch
 
 
 def test_joint_geweke_with_the_likelihood_on():
     """Every move of a default sweep (shared-feature MH, data-driven birth/death, split-merge, blocked z,
-    eta, theta, the prior's scales s and c), with the likelihood on, on 3 sequences x 8 steps of 1-D data.
-    Statistics: features per object, K+, number of mode switches, A and log Sigma of the first step's mode,
-    log s, log c; batch-means z-scores.
-    (Measured: the first round's window-only birth scoring gives z ~ 9 on the feature counts.)"""
+    eta, theta, the prior's scales s and c and its degrees of freedom nu), with the likelihood on, on 3
+    sequences x 8 steps of 1-D data. Statistics: features per object, K+, number of mode switches, A and log
+    Sigma of the first step's mode, log s, log c, log(nu - d - 1); batch-means z-scores.
+    (Measured: the first round's window-only birth scoring gives z ~ 9 on the feature counts; a nu update
+    that leaves out the K+ factor of the IW normaliser, z ~ -21 on log e.)"""
     cfg = GW_CFG.replace(split_merge=True)
     mc = _marginal_conditional(cfg, 4000, np.random.default_rng(0))
     sc, ch = _successive_conditional(cfg, 1500, seed=3)
@@ -113,7 +121,7 @@ def test_joint_geweke_with_the_likelihood_on():
     bm = sc[:len(sc) // nb * nb].reshape(nb, -1, sc.shape[1]).mean(1)
     se = np.sqrt(bm.var(0, ddof=1) / nb + mc.var(0) / len(mc))
     zscores = (sc.mean(0) - mc.mean(0)) / se
-    names = ["features/object", "K+", "switches", "A", "log Sigma", "log s", "log c"]
+    names = ["features/object", "K+", "switches", "A", "log Sigma", "log s", "log c", "log e"]
     assert np.all(np.abs(zscores) < 4.0), dict(zip(names, zscores.round(2)))
 
 
@@ -181,6 +189,33 @@ def test_gamma_and_kappa_random_walk_targets_their_exact_conditional():
     assert gs.std() == pytest.approx(sd_g, rel=0.15) and ks.std() == pytest.approx(sd_k, rel=0.15)
 
 
+def test_nu_update_is_its_exact_conditional_on_the_grid():
+    """nu = d + 1 + e | Sigma_{1:K} (d = 3, six modes): the chain's draws against the conditional computed
+    with scipy's inverse-Wishart density on the hyperprior's grid, S0 = e s diag(cov(diff))."""
+    from scipy.stats import invwishart
+    rng = np.random.default_rng(0)
+    d = 3
+    data = [SequenceData(np.ascontiguousarray(np.column_stack([y[:-1], y[1:]])), np.array([0], np.int64),
+                         [np.arange(len(y))], 1) for y in (np.cumsum(rng.standard_normal((40, d)), 0) for _ in range(3))]
+    ch = Chain(data, d, SegmentationConfig(resample_nu=True, nu_excess_prior=(2.0, 0.5)), seed=1,
+               S0_diag=np.array([1.0, 0.5, 2.0]))
+    rows = np.flatnonzero(ch.alive & ~ch.frozen)
+    assert len(rows) >= 4
+    e = Chain.NU_EXCESS_GRID
+    lp = np.array([sum(invwishart.logpdf(ch.Sigma[k], df=d + 1 + x, scale=x * ch.s_scale * ch.mean_unit) for k in rows)
+                   for x in e]) + (2.0 * np.log(e) - 0.5 * e)
+    w = np.exp(lp - lp.max())
+    w /= w.sum()
+    mean, sd = float(w @ e), math.sqrt(float(w @ e ** 2) - float(w @ e) ** 2)
+    draws = []
+    for _ in range(2000):
+        ch._sample_nu(rows)
+        draws.append(ch.prior.nu - d - 1)
+    np.testing.assert_allclose(ch.prior.S0, draws[-1] * ch.s_scale * ch.mean_unit)   # the prior mean of Sigma kept
+    assert np.mean(draws) == pytest.approx(mean, abs=4 * sd / math.sqrt(2000))
+    assert np.std(draws) == pytest.approx(sd, rel=0.1)
+
+
 # -- the thesis' settings, pinned against their sources ---------------------------------------------------
 
 def test_defaults_are_the_thesis_and_toolbox_settings():
@@ -202,6 +237,7 @@ def test_defaults_are_the_thesis_and_toolbox_settings():
     assert c.sigma_scale == 2.0 and c.resample_sigma_scale is False
     assert c.prior_mean == "identity" and c.nu_offset == 6.0
     assert c.k_precision == 1.0 and c.resample_k_precision is True and c.k_precision_prior == (1.0, 1.0)
+    assert c.resample_nu is False
     d = 8
     p = make_prior(d, d, c, np.full(d, 1.0))
     np.testing.assert_array_equal(p.M, np.eye(8))
