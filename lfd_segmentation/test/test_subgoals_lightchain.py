@@ -143,14 +143,25 @@ def test_top_level_learns_and_options_learn_off_policy():
 
 
 def test_experiment_command_writes_figures_and_table(tmp_path):
+    """The experiment end to end at a tiny scale, its repeats in 2 worker processes (--jobs 2): the
+    same results as one process."""
     from lfd_segmentation.subgoals import cli
     from lfd_segmentation.subgoals.experiment import DEFAULT_SCALE, _progress_total, run_experiment
-    cfg = dataclasses.replace(DEFAULT_SCALE, subgoal_samples=150, igmm_burn_in=10, igmm_samples=10, em_k=(2, 3),
-                              em_restarts=2, gestation_episodes=3, novel_tasks=2, episodes=3, repeats=1,
-                              option_check_trials=10, seed=5)
+    cfg = dataclasses.replace(DEFAULT_SCALE, subgoal_samples=40, igmm_burn_in=10, igmm_samples=10, igmm_chains=2,
+                              em_k=(2, 3), em_restarts=2, gestation_episodes=3, novel_tasks=2, episodes=3, repeats=2,
+                              max_steps=1500, option_check_trials=10, seed=5)
     ticks = []
-    s = run_experiment(cfg, str(tmp_path), lambda r, text: ticks.append(text))
-    assert len(ticks) == _progress_total(cfg)
+    s = run_experiment(cfg, str(tmp_path), lambda r, text: ticks.append(r), jobs=2)
+    assert len(ticks) == _progress_total(cfg) and set(ticks) == {0, 1}
+    one = run_experiment(cfg, None, None, jobs=1)
+    for x in (s, one):
+        x.pop("seconds_per_repeat")
+        x.pop("table")
+    assert json.dumps(s, sort_keys=True) == json.dumps(one, sort_keys=True)
+    per = one["agents"]["none"]["final_mean_per_repeat"]
+    assert per[0] != per[1]   # two different repeats, not one twice
+    with pytest.raises(ValueError, match="jobs"):
+        run_experiment(cfg, None, None, jobs=0)
     for f in ("fig3_2_igmm_clusters.png", "fig3_3a_agents.png", "fig3_3b_em_k.png", "table.md", "results.json", "steps.npz"):
         assert (tmp_path / f).stat().st_size > 0
     res = json.loads((tmp_path / "results.json").read_text())
@@ -159,9 +170,11 @@ def test_experiment_command_writes_figures_and_table(tmp_path):
         m = a["cumulative_mean"]
         assert len(m) == 3 and all(b >= x for x, b in zip(m, m[1:]))
     steps = np.load(tmp_path / "steps.npz")["steps_none"]
-    assert steps.shape == (1, 2, 3) and np.all(steps >= 1) and np.all(steps <= cfg.max_steps)
-    assert "IGMM clusters per repeat" in s["table"]
+    assert steps.shape == (2, 2, 3) and np.all(steps >= 1) and np.all(steps <= cfg.max_steps)
+    assert "IGMM clusters per repeat" in (tmp_path / "table.md").read_text()
     p = argparse.ArgumentParser()
     cli.add_arguments(p)
     assert cli.run(p.parse_args(["--out", str(tmp_path), "--repeats", "0"])) == 2
     assert cli.run(p.parse_args(["--out", str(tmp_path), "--em-k", "2", "4"])) == 2
+    assert cli.run(p.parse_args(["--out", str(tmp_path), "--jobs", "0"])) == 2
+

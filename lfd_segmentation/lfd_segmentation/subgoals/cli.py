@@ -16,6 +16,7 @@ from lfd_segmentation.subgoals.experiment import (DEFAULT_SCALE, THESIS_SCALE, _
                                                   run_experiment)
 
 _OVERRIDES = ("subgoal_samples", "collect_episodes_per_task", "igmm_burn_in", "igmm_samples", "igmm_prior_scale",
+              "igmm_chains",
               "em_restarts", "gestation_episodes", "novel_tasks", "episodes", "repeats", "max_steps",
               "max_option_steps", "option_check_trials", "seed")
 
@@ -23,12 +24,15 @@ _OVERRIDES = ("subgoal_samples", "collect_episodes_per_task", "igmm_burn_in", "i
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (figures, table.md, results.json)")
     p.add_argument("--scale", choices=("default", "thesis"), default="default",
-                   help="default: 100 novel tasks x 5 repeats, IGMM 1,000 + 1,000 sweeps; thesis: 1,000 x 10, 10,000 + 10,000")
+                   help="default: 100 novel tasks x 5 repeats, IGMM 4 chains x (250 + 250) sweeps; thesis: 1,000 x 10, "
+                        "one chain of 10,000 + 10,000")
     for name in _OVERRIDES:
         typ = float if name == "igmm_prior_scale" else int
         p.add_argument("--" + name.replace("_", "-"), type=typ, default=None, metavar="N",
                        help=f"override (default scale {getattr(DEFAULT_SCALE, name)}, thesis {getattr(THESIS_SCALE, name)})")
     p.add_argument("--em-k", type=int, nargs="+", default=None, metavar="K", help="E-M cluster counts (default 2 3 4 5 6)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="run the repeats in N worker processes (same results as 1; default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -66,16 +70,20 @@ def run(args: argparse.Namespace) -> int:
     cfg = dataclasses.replace(cfg, **changes)
     try:
         cfg.validate()
+        if args.jobs < 1:
+            raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     except ValueError as exc:
         print(f"lfd subgoals: {exc}", file=sys.stderr)
         return 2
     print(f"lfd subgoals: scale {args.scale}, seed {cfg.seed}; {cfg.repeats} repeats x {cfg.novel_tasks} novel tasks x "
-          f"{cfg.episodes} episodes; {cfg.subgoal_samples} subgoal samples; IGMM {cfg.igmm_burn_in} + {cfg.igmm_samples} "
-          f"sweeps; E-M K = {list(cfg.em_k)} ({cfg.em_restarts} restarts); gestation {cfg.gestation_episodes} episodes",
+          f"{cfg.episodes} episodes; {cfg.subgoal_samples} subgoal samples; IGMM {cfg.igmm_chains} chain(s) x "
+          f"({cfg.igmm_burn_in} + {cfg.igmm_samples}) sweeps; "
+          f"E-M K = {list(cfg.em_k)} ({cfg.em_restarts} restarts); gestation {cfg.gestation_episodes} episodes; "
+          f"{args.jobs} worker process{'es' if args.jobs > 1 else ''}",
           file=sys.stderr)
     bar = None if args.quiet else _Bar(_progress_total(cfg))
     t0 = time.time()
-    summary = run_experiment(cfg, args.out, bar)
+    summary = run_experiment(cfg, args.out, bar, jobs=args.jobs)
     if bar:
         bar.close()
     print(summary["table"])

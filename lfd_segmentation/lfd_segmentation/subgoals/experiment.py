@@ -43,6 +43,7 @@ class ExperimentConfig:
     igmm_burn_in: int = 10000
     igmm_samples: int = 10000
     igmm_prior_scale: float = 1.0
+    igmm_chains: int = 1             # independent chains; the highest-joint sample over all of them is kept
     em_restarts: int = 10
     em_k: tuple = (2, 3, 4, 5, 6)
     gestation_episodes: int = 400
@@ -55,8 +56,8 @@ class ExperimentConfig:
     seed: int = 0
 
     def validate(self) -> None:
-        for name in ("subgoal_samples", "collect_episodes_per_task", "igmm_samples", "em_restarts", "novel_tasks",
-                     "episodes", "repeats", "max_steps", "max_option_steps"):
+        for name in ("subgoal_samples", "collect_episodes_per_task", "igmm_samples", "igmm_chains", "em_restarts",
+                     "novel_tasks", "episodes", "repeats", "max_steps", "max_option_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         for name in ("igmm_burn_in", "gestation_episodes", "option_check_trials"):
@@ -71,10 +72,13 @@ class ExperimentConfig:
 
 
 THESIS_SCALE = ExperimentConfig()
-# The default scale: 100 novel tasks (thesis 1,000), 5 repeats (10), IGMM 1,000 + 1,000 sweeps
-# (10,000 + 10,000). Measured: 40 min with seed 0 on the 2-core machine at load 10-23 (shared);
+# The default scale: 100 novel tasks (thesis 1,000), 5 repeats (10), IGMM 4 chains x (250 + 250)
+# sweeps (one chain of 10,000 + 10,000), the highest-joint sample of the four kept: a single chain
+# can keep a light's cluster split for thousands of sweeps (README). Measured: 40 min with seed 0
+# and one chain of 1,000 + 1,000 sweeps (the same 2,000 sweeps) on the 2-core machine at load 10-23;
 # its cost is mostly the clustering (IGMM and 5 E-M fits) and the 7 gestation periods per repeat.
-DEFAULT_SCALE = dataclasses.replace(THESIS_SCALE, novel_tasks=100, repeats=5, igmm_burn_in=1000, igmm_samples=1000)
+DEFAULT_SCALE = dataclasses.replace(THESIS_SCALE, novel_tasks=100, repeats=5, igmm_chains=4, igmm_burn_in=250,
+                                    igmm_samples=250)
 
 
 @dataclass
@@ -83,6 +87,7 @@ class RepeatResult:
     igmm_labels: np.ndarray
     igmm_clusters: int
     igmm_alpha: float
+    igmm_chain_log_joints: tuple
     em_log_likelihood: dict
     sets: dict                          # agent name -> TerminationSets
     steps: dict                         # agent name -> (tasks, episodes)
@@ -160,7 +165,7 @@ def run_repeat(cfg: ExperimentConfig, r: int, progress=None) -> RepeatResult:
     t0 = time.time()
     stage["text"] = "clustering (IGMM, E-M)"
     ig = fit_igmm(X, cfg.igmm_burn_in, cfg.igmm_samples, seed=int(rng.integers(2 ** 31)),
-                  prior_scale=cfg.igmm_prior_scale)
+                  prior_scale=cfg.igmm_prior_scale, chains=cfg.igmm_chains)
     sets = {"hand-coded": hand_coded_light_chain(),
             "IGMM": termination_sets_from_clusters(X, ig.labels, ig.means, ig.covariances, "IGMM")}
     secs["igmm"] = time.time() - t0
@@ -192,6 +197,7 @@ def run_repeat(cfg: ExperimentConfig, r: int, progress=None) -> RepeatResult:
         steps[name] = evaluate(cfg, tasks, seeds, s, w_opt, tick)
     secs["agents"] = time.time() - t0
     return RepeatResult(samples=samples, igmm_labels=ig.labels, igmm_clusters=ig.num_clusters, igmm_alpha=ig.alpha,
+                        igmm_chain_log_joints=ig.chain_best_log_joints,
                         em_log_likelihood=em_ll, sets=sets, steps=steps, option_success=success,
                         collect_episodes=n_episodes, seconds=secs)
 
@@ -226,6 +232,7 @@ def summarize(cfg: ExperimentConfig, results: list[RepeatResult]) -> dict:
         "igmm_clusters_per_repeat": clusters,
         "igmm_found_3": int(sum(c == 3 for c in clusters)),
         "igmm_alpha_per_repeat": [res.igmm_alpha for res in results],
+        "igmm_chain_best_log_joints_per_repeat": [list(res.igmm_chain_log_joints) for res in results],
         "igmm_hamming_vs_light_per_repeat": [hamming_distance(res.samples[:, 6].astype(int), res.igmm_labels)
                                              for res in results],
         "termination_radii": {name: [res.sets[name].radii.tolist() for res in results] for name in names[1:]},
@@ -342,10 +349,70 @@ def write_outputs(cfg: ExperimentConfig, results: list[RepeatResult], out_dir: s
     return summary
 
 
-def run_experiment(cfg: ExperimentConfig, out_dir: str | None = None, progress=None) -> dict:
-    """Run every repeat and (if out_dir) write figures, table, results.json and steps.npz."""
+_WORKER_QUEUE = None
+
+
+def _worker_init(queue) -> None:
+    global _WORKER_QUEUE
+    _WORKER_QUEUE = queue
+
+
+def _worker_repeat(cfg: ExperimentConfig, r: int) -> RepeatResult:
+    q = _WORKER_QUEUE
+    return run_repeat(cfg, r, None if q is None else (lambda rr, text: q.put((rr, text))))
+
+
+def run_repeats_parallel(cfg: ExperimentConfig, jobs: int, progress=None) -> list[RepeatResult]:
+    """The repeats in ``jobs`` worker processes, forked from a fresh fork server that has imported
+    this module (so no thread pool of the calling process is forked, and the imports are done once).
+    Every repeat draws from its own seed sequence (seed, repeat) and every compiled routine is
+    seeded per call, so the results are those of one process, whatever ``jobs``."""
+    import multiprocessing as mp
+    import queue as queue_mod
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload([__name__, "sklearn.mixture", "lfd_segmentation.metrics"])
+    q = ctx.Queue() if progress else None
+    expected = _progress_total(cfg)
+    seen = 0
+
+    def drain(block: bool) -> int:
+        got = 0
+        while True:
+            try:
+                r, text = q.get(timeout=5.0) if block else q.get_nowait()
+            except queue_mod.Empty:
+                return got
+            progress(r, text)
+            got += 1
+            if block and seen + got >= expected:
+                return got
+
+    with ProcessPoolExecutor(max_workers=min(jobs, cfg.repeats), mp_context=ctx, initializer=_worker_init,
+                             initargs=(q,)) as ex:
+        futures = [ex.submit(_worker_repeat, cfg, r) for r in range(cfg.repeats)]
+        pending = set(futures)
+        while pending:
+            _, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+            if q is not None:
+                seen += drain(False)
+        results = [f.result() for f in futures]
+    if q is not None and seen < expected:
+        seen += drain(True)
+    return results
+
+
+def run_experiment(cfg: ExperimentConfig, out_dir: str | None = None, progress=None, jobs: int = 1) -> dict:
+    """Run every repeat (in ``jobs`` worker processes when > 1; the same results as one process)
+    and (if out_dir) write figures, table, results.json and steps.npz."""
     cfg.validate()
-    results = [run_repeat(cfg, r, progress) for r in range(cfg.repeats)]
+    if int(jobs) < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    if int(jobs) > 1 and cfg.repeats > 1:
+        results = run_repeats_parallel(cfg, int(jobs), progress)
+    else:
+        results = [run_repeat(cfg, r, progress) for r in range(cfg.repeats)]
     if out_dir:
         return write_outputs(cfg, results, out_dir)
     s = summarize(cfg, results)

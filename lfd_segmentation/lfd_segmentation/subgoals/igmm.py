@@ -85,6 +85,7 @@ class IgmmResult:
     log_joint_trace: np.ndarray     # (samples,)
     prior: NiwPrior = field(repr=False)
     seed: int = 0
+    chain_best_log_joints: tuple = ()   # per chain: its best log joint (the result is the chain with the highest)
 
     @property
     def num_clusters(self) -> int:
@@ -424,9 +425,13 @@ def gibbs_sweeps(X, labels, alpha: float, prior: NiwPrior, sweeps: int, seed: in
 
 def fit_igmm(X: np.ndarray, burn_in: int = 10000, samples: int = 10000, seed: int = 0,
              prior: NiwPrior | None = None, prior_scale: float = 1.0, alpha0: float = 1.0,
-             init: str = "one") -> IgmmResult:
+             init: str = "one", chains: int = 1) -> IgmmResult:
     """Cluster X (N x d) with the IGMM: ``burn_in`` sweeps, then ``samples`` more, keeping the one
     with the highest joint likelihood of the indicators (thesis Sec. 3.4.1: 10,000 and 10,000).
+    With ``chains`` > 1, that many independent chains (seeds ``seed``, ``seed + 1``, ...) and the
+    highest-joint sample of them all: the same criterion searched from several starts (a chain
+    that splits a cluster early can keep the split for thousands of sweeps; the traces returned
+    are those of the winning chain).
 
     ``init``: ``"one"`` starts with every point in one cluster (as Rasmussen's sampler does);
     ``"sequential"`` seats the points one by one in a random order, each from its conditional
@@ -442,24 +447,33 @@ def fit_igmm(X: np.ndarray, burn_in: int = 10000, samples: int = 10000, seed: in
         raise ValueError(f"alpha0 must be positive, got {alpha0}")
     if init not in ("one", "sequential"):
         raise ValueError(f"init must be 'one' or 'sequential', got {init!r}")
+    if chains < 1:
+        raise ValueError(f"chains must be >= 1, got {chains}")
     if prior is None:
         prior = niw_prior_from_data(X, prior_scale)
     if np.asarray(prior.mu0).size != X.shape[1]:
         raise ValueError(f"prior dimension {np.asarray(prior.mu0).size} != data dimension {X.shape[1]}")
     N = X.shape[0]
-    best = np.zeros(N, np.int64)
-    kt = np.zeros(burn_in + samples)
-    at = np.zeros(burn_in + samples)
-    lt = np.zeros(samples)
-    best_lj, best_alpha, _ = _gibbs(X, np.zeros(N, np.int64), float(alpha0), np.asarray(prior.mu0, float),
-                                    float(prior.kappa0), float(prior.nu0), np.ascontiguousarray(prior.psi0, float),
-                                    float(prior.alpha_a), float(prior.alpha_b), int(burn_in), int(samples),
-                                    False, init == "sequential", int(seed) % (2 ** 31), best, kt, at, lt)
+    win = None
+    per_chain = []
+    for c in range(int(chains)):
+        best = np.zeros(N, np.int64)
+        kt = np.zeros(burn_in + samples)
+        at = np.zeros(burn_in + samples)
+        lt = np.zeros(samples)
+        best_lj, best_alpha, _ = _gibbs(X, np.zeros(N, np.int64), float(alpha0), np.asarray(prior.mu0, float),
+                                        float(prior.kappa0), float(prior.nu0), np.ascontiguousarray(prior.psi0, float),
+                                        float(prior.alpha_a), float(prior.alpha_b), int(burn_in), int(samples),
+                                        False, init == "sequential", (int(seed) + c) % (2 ** 31), best, kt, at, lt)
+        per_chain.append(float(best_lj))
+        if win is None or best_lj > win[0]:
+            win = (float(best_lj), float(best_alpha), best, kt, at, lt)
+    best_lj, best_alpha, best, kt, at, lt = win
     labels = _compact(best)
     means, covs = niw_posterior_means(X, labels, prior)
-    return IgmmResult(labels=labels, means=means, covariances=covs, best_log_joint=float(best_lj),
-                      alpha=float(best_alpha), num_clusters_trace=kt.astype(np.int64), alpha_trace=at,
-                      log_joint_trace=lt, prior=prior, seed=int(seed))
+    return IgmmResult(labels=labels, means=means, covariances=covs, best_log_joint=best_lj,
+                      alpha=best_alpha, num_clusters_trace=kt.astype(np.int64), alpha_trace=at,
+                      log_joint_trace=lt, prior=prior, seed=int(seed), chain_best_log_joints=tuple(per_chain))
 
 
 def log_joint(X: np.ndarray, labels: np.ndarray, alpha: float, prior: NiwPrior) -> float:
