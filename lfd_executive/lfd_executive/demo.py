@@ -49,10 +49,14 @@ TASKS = {
     # The fiducials the robot sees (ArUco detection on rendered images) stay at their 5 Hz.
     # segmentation: still the MNIW prior adjusted for these simulated demonstrations (thesis Ch. 4.5), on top
     # of the defaults (which already centre A on the identity): column precision fixed at 100 and
-    # nu = d + 2. With the shared defaults alone (K's scale resampled, nu = d + 6) the categories are
-    # shared (0.96) but the X's strokes are not kept apart from the carry: 0 / 3 trials (seed 0,
-    # measured at c95686b); with this setting 3 / 3. Issue 11 asks for one setting for every
-    # task: not reached yet for the whiteboard.
+    # nu = d + 2. With the shared defaults alone (K's scale resampled, nu = d + 6) the segmentation is
+    # nearly the same (carry to the board and the X in different categories, shared 0.96) but the X's
+    # segment starts one step earlier, while the carry still moves (9-10 mm per step, 90 mm/s): planned
+    # from rest, that DMP's first pen-down is 2.5-3 mm short of the board and the first stroke is drawn in
+    # the air: 0 / 3 trials (seed 0); with this setting the X starts at 2 mm per step: 3 / 3. The other
+    # single settings tried (nu = d + 2 or d + 1.5 for every task, nu resampled) either replay the
+    # whiteboard only 2 / 3 or split pick-and-place per configuration (issue 11 notes, helper S).
+    # Issue 11 asks for one setting for every task: not reached yet for the whiteboard.
     "whiteboard": {"bags": "bags/whiteboard", "scene": "whiteboard", "configurations": DATA / "whiteboard_novel.yaml",
                    "bridge": {"ground_truth_hz": 10.0},
                    "segmentation": {"k_precision": 100.0, "resample_k_precision": False, "nu_offset": 2.0}},
