@@ -12,7 +12,10 @@ A detection is *good* when its position error is <= ``--position-tolerance`` (10
 orientation error <= ``--angle-tolerance`` (5 deg). The limit keeps every good detection of an
 object in plain view (the grid), with a margin of 1.5
 (:func:`lfd_sim_bridge.fiducials.choose_reprojection_limit`); printed with what it keeps and drops
-of each group and the error distributions.
+of each group and the error distributions. Then the detector as the bridge runs it (that limit,
+its history built from the detections it accepts) at several IPPE ambiguity ratios
+(``DEFAULT_AMBIGUITY_RATIO``): false rejects (good detections dropped) and false accepts (bad
+ones kept, with their errors) on the same frames.
 
     tools/with-overlay python benchmarks/bench_fiducial_limit.py [--quick]
 """
@@ -24,25 +27,40 @@ import itertools
 import numpy as np
 
 from lfd_data.geometry import quat_angle
-from lfd_sim_bridge.fiducials import FiducialDetector, choose_reprojection_limit
+from lfd_sim_bridge.fiducials import DEFAULT_MAX_REPROJECTION_ERROR, FiducialDetector, choose_reprojection_limit
 from lfd_sim_bridge.scene import SceneError, check_configuration, load_scene
 from lfd_sim_bridge.sim import Pr2Sim
 
 
-def measure(sim, det, samples, case) -> None:
+RATIOS = (1.6, 2.0, 3.0, 4.0, 6.0)   # IPPE ambiguity ratios run as the bridge runs the detector
+
+
+def detectors(scene, sim) -> dict:
+    """'all': no limit (every detection, for choosing the limit); ('bridge', r): the bridge's
+    limit at ambiguity ratio r."""
+    K = sim.camera_matrix()
+    dets = {"all": FiducialDetector.for_scene(scene, K, max_reprojection_error=np.inf)}
+    for r in RATIOS:
+        dets[("bridge", r)] = FiducialDetector.for_scene(scene, K, max_reprojection_error=DEFAULT_MAX_REPROJECTION_ERROR,
+                                                         ambiguity_ratio=r)
+    return dets
+
+
+def measure(sim, dets, samples, case) -> None:
     rgb, K, cam = sim.render_head_camera()
     gt = sim.object_poses()
-    for d in det.detect(rgb, cam):
-        if d.object_id in gt:
-            pos = float(np.linalg.norm(d.pose[:3] - gt[d.object_id][:3]))
-            ang = float(np.degrees(quat_angle(d.pose[3:], gt[d.object_id][3:])))
-            samples.append((case, d.object_id, d.reprojection_error, pos, ang))
+    for name, det in dets.items():
+        for d in det.detect(rgb, cam):
+            if d.object_id in gt:
+                pos = float(np.linalg.norm(d.pose[:3] - gt[d.object_id][:3]))
+                ang = float(np.degrees(quat_angle(d.pose[3:], gt[d.object_id][3:])))
+                samples.setdefault(name, []).append((case, d.object_id, d.reprojection_error, pos, ang))
 
 
 def grid(scene_name: str, xs, ys, yaws, samples) -> None:
     scene = load_scene(scene_name)
     sim = Pr2Sim(scene, seed=0)
-    det = FiducialDetector.for_scene(scene, sim.camera_matrix(), max_reprojection_error=np.inf)
+    dets = detectors(scene, sim)
     movable = [o for o in scene.objects if o.marker is not None and not o.attached_to] or \
               [o for o in scene.objects if not o.attached_to]
     for obj in movable:
@@ -53,8 +71,9 @@ def grid(scene_name: str, xs, ys, yaws, samples) -> None:
                 continue   # off the table or on another object
             sim.reset(configured)
             sim.step(24)
-            det.reset()
-            measure(sim, det, samples, f"grid {scene_name}")
+            for det in dets.values():
+                det.reset()
+            measure(sim, dets, samples, f"grid {scene_name}")
     sim.close()
 
 
@@ -63,16 +82,17 @@ def teacher(scene_name: str, seeds, samples) -> None:
 
     scene = load_scene(scene_name)
     sim = Pr2Sim(scene, seed=0)
-    det = FiducialDetector.for_scene(scene, sim.camera_matrix(), max_reprojection_error=np.inf)
+    dets = detectors(scene, sim)
     for seed in seeds:
         sim.reset()
-        det.reset()
+        for det in dets.values():
+            det.reset()
         count = [0]
 
         def on_step(s):
             count[0] += 1
             if count[0] % 48 == 0:   # 5 Hz at 240 Hz physics, as the bridge renders
-                measure(s, det, samples, f"teacher {scene_name}")
+                measure(s, dets, samples, f"teacher {scene_name}")
 
         for m in scripted_demonstration(scene_name, sim, seed):
             sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper, on_step=on_step)
@@ -85,7 +105,8 @@ def main() -> int:
     ap.add_argument("--position-tolerance", type=float, default=0.010, help="m")
     ap.add_argument("--angle-tolerance", type=float, default=5.0, help="deg")
     args = ap.parse_args()
-    samples: list = []
+    by_detector: dict = {}   # detector name -> [(case, object, reprojection error, position error, angle error)]
+    samples = by_detector
     n = 3 if args.quick else 5
     grid("pick_and_place", np.linspace(0.48, 0.85, n), np.linspace(-0.2, 0.4, n + 1), (-30.0, 0.0, 30.0), samples)
     # the configuration region of issue 14 (green block at (0.61, 0.08), red at (0.63, 0.23), yaw 15 deg)
@@ -93,6 +114,7 @@ def main() -> int:
     grid("whiteboard", np.linspace(0.48, 0.8, n), np.linspace(-0.15, 0.4, n), (-20.0, 0.0, 20.0), samples)
     teacher("pick_and_place", range(1 if args.quick else 3), samples)
     teacher("whiteboard", range(1 if args.quick else 2), samples)
+    samples = by_detector["all"]
     err = np.array([s[2] for s in samples])
     pos = np.array([s[3] for s in samples])
     ang = np.array([s[4] for s in samples])
@@ -118,6 +140,14 @@ def main() -> int:
           f"{int((good & ~plain & (err <= limit)).sum())}/{int((good & ~plain).sum())} good teacher-time detections; "
           f"drops {int((bad & (err > limit)).sum())}/{int(bad.sum())} bad ones (the {int((bad & (err <= limit)).sum())} "
           f"it keeps are off by up to {1000 * pos[bad & (err <= limit)].max() if (bad & (err <= limit)).any() else 0:.0f} mm)")
+    n_good = int(good.sum())
+    for r in RATIOS:
+        got = by_detector.get(("bridge", r), [])
+        g = [x for x in got if x[3] <= args.position_tolerance and x[4] <= args.angle_tolerance]
+        b = sorted((round(1000 * x[3]), round(x[4])) for x in got if not (x[3] <= args.position_tolerance and x[4] <= args.angle_tolerance))
+        print(f"bridge detector ({DEFAULT_MAX_REPROJECTION_ERROR:g} px, ambiguity ratio {r:g}): keeps {len(g)} good "
+              f"(false rejects {n_good - len(g)} of {n_good}), {len(b)} bad (false accepts of the {int(bad.sum())}; "
+              f"(mm, deg) off: {b})")
     return 0
 
 

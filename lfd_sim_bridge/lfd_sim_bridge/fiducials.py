@@ -26,8 +26,19 @@ the planar-pose ambiguity of small, steeply viewed squares. Both IPPE solutions 
 their reprojection errors are close (ratio below ``ambiguity_ratio``) the pose is ambiguous and the
 detector keeps the solution whose object orientation is closer to the last pose it reported for
 that marker, or, with no history yet, to the object standing upright in the torso frame (task
-objects rest on the table); otherwise the lower-error solution. Markers whose reprojection error
-exceeds ``max_reprojection_error`` px are dropped. ``reset()`` forgets the history.
+objects rest on the table); otherwise the lower-error solution. Markers whose chosen solution's
+reprojection error exceeds ``max_reprojection_error`` px are dropped (the limit applies to the pose
+that would be reported, not to the lower-error one). ``reset()`` forgets the history.
+
+Partly hidden markers (an arm over a corner) are still decoded, with a corner moved by a few
+pixels; a square of known size fits such a quad with a small residual by tilting and moving away
+(measured: a corner 5 px off gives ~1 px mean error and a pose 60-100 mm deeper), or, with the
+other IPPE solution winning by a ratio of 1.9-2.0, an orientation 112 deg off.
+``DEFAULT_AMBIGUITY_RATIO`` (3) makes the second case a history decision; no single-image test
+measured (``benchmarks/bench_fiducial_limit.py``) separates the remaining wrong ones (11-29 mm off,
+<= 4 deg) from good detections in plain view: the largest corner's error, the rectified marker's
+correlation with its texture (whole and per corner), the contrast across its edges, the quad's side
+ratio, the IPPE ratio itself, and the jump from the marker's last reported pose all overlap.
 """
 from __future__ import annotations
 
@@ -73,9 +84,19 @@ def write_marker_textures(directory: str | Path, ids: Iterable[int] = range(50),
 # good detections (pose within 1 cm / 5 deg of ground truth) of objects in plain view over a grid of
 # poses across the workspace of both scenes, 0.46 px -> 0.69 px. It kept all 1183 good detections
 # (plain view and during teacher demonstrations) and dropped 13 of the 24 bad ones (markers partly
-# hidden by an arm, 11-99 mm off; the 11 kept were off by up to 62 mm). The earlier 0.3 px dropped
-# valid detections in plain view (0.33-0.46 px around the red block at (0.63, 0.23), yaw 15 deg).
+# hidden by an arm, 11-99 mm off; the 11 kept were off by up to 62 mm and 112 deg); with
+# DEFAULT_AMBIGUITY_RATIO 3 (was 1.6) it drops 15 and keeps 9, off by 11-29 mm and <= 4 deg, still
+# all 1183 good ones. The earlier 0.3 px dropped valid detections in plain view (0.33-0.46 px around
+# the red block at (0.63, 0.23), yaw 15 deg).
 DEFAULT_MAX_REPROJECTION_ERROR = 0.7
+
+# IPPE's two solutions for one square: below this ratio of their reprojection errors the pose is
+# ambiguous and the marker's history (or, with none, the upright prior) decides. Measured with
+# benchmarks/bench_fiducial_limit.py (1207 detections): at 1.6 two detections of the partly hidden
+# whiteboard marker holder were reported 112 deg / 60 mm off (the wrong solution won by a ratio of
+# 1.88 and 1.97); every ratio from 2 to 6 gives the same result (those two dropped, all 1183 good
+# detections kept), 3 lies inside that range with a margin on both sides.
+DEFAULT_AMBIGUITY_RATIO = 3.0
 
 
 @dataclass
@@ -101,7 +122,7 @@ class FiducialDetector:
 
     def __init__(self, K, marker_sizes: Mapping[int, float],
                  objects: Mapping[int, tuple[str, np.ndarray]] | None = None, dist_coeffs=None,
-                 max_reprojection_error: float = 2.0, ambiguity_ratio: float = 1.6, blur_ksize: int = 3):
+                 max_reprojection_error: float = 2.0, ambiguity_ratio: float = DEFAULT_AMBIGUITY_RATIO, blur_ksize: int = 3):
         self.K = np.asarray(K, float)
         if self.K.shape != (3, 3):
             raise ValueError(f"K must be 3x3, got {self.K.shape}")
@@ -170,34 +191,44 @@ class FiducialDetector:
     def detect(self, rgb: np.ndarray, camera_pose_in_torso, rejected: list | None = None) -> list[Detection]:
         """Object poses (torso frame) for every known marker visible in ``rgb``.
 
-        Markers whose best reprojection error exceeds ``max_reprojection_error`` are not returned;
-        with a ``rejected`` list they are appended to it (as Detections, their error included), so
-        that a caller can say an object was seen and why it was dropped.
+        Markers whose chosen pose's reprojection error exceeds ``max_reprojection_error`` are not
+        returned; with a ``rejected`` list they are appended to it (as Detections, their error
+        included), so that a caller can say an object was seen and why it was dropped.
         """
-        cam = np.asarray(camera_pose_in_torso, float)
         out = []
         for corners, mid in zip(*self.detect_markers(rgb)):
-            cands = self.marker_pose_candidates(corners, self.marker_sizes[mid])
-            oid, offset = self.objects.get(mid, (f"marker_{mid}", np.array([0, 0, 0, 0, 0, 0, 1.0])))
-            if not cands or not np.isfinite(cands[0][1]) or cands[0][1] > self.max_reprojection_error:
-                if rejected is not None and cands:
-                    pc, e = cands[0]
-                    rejected.append(Detection(oid, mid, pose_compose(pose_compose(cam, pc), pose_inverse(offset)), e,
-                                              pose_compose(cam, pc), corners))
-                continue
-            poses = [(pose_compose(pose_compose(cam, pc), pose_inverse(offset)), pose_compose(cam, pc), e)
-                     for pc, e in cands]
-            choice = poses[0]
-            if len(poses) > 1 and poses[1][2] < self.ambiguity_ratio * max(poses[0][2], 1e-3):
-                if mid in self._last:
-                    ref = self._last[mid][3:]
-                    choice = min(poses[:2], key=lambda p: quat_angle(p[0][3:], ref))
-                else:       # upright: the object's z axis closest to the torso's
-                    choice = max(poses[:2], key=lambda p: quat_to_matrix(p[0][3:])[2, 2])
-            obj_t, marker_t, err = choice
-            self._last[mid] = obj_t
-            out.append(Detection(oid, mid, obj_t, err, marker_t, corners))
+            d, accepted = self.estimate(corners, mid, camera_pose_in_torso)
+            if accepted:
+                out.append(d)
+            elif rejected is not None and d is not None:
+                rejected.append(d)
         return out
+
+    def estimate(self, corners: np.ndarray, marker_id: int, camera_pose_in_torso) -> tuple[Detection | None, bool]:
+        """(Detection, accepted) for one marker's image corners (4, 2): the IPPE solution chosen
+        as the module docstring says; accepted when its reprojection error is within
+        ``max_reprojection_error`` (then it becomes the marker's history). (None, False): no pose."""
+        cam = np.asarray(camera_pose_in_torso, float)
+        mid = int(marker_id)
+        cands = self.marker_pose_candidates(corners, self.marker_sizes[mid])
+        if not cands or not np.isfinite(cands[0][1]):
+            return None, False
+        oid, offset = self.objects.get(mid, (f"marker_{mid}", np.array([0, 0, 0, 0, 0, 0, 1.0])))
+        poses = [(pose_compose(pose_compose(cam, pc), pose_inverse(offset)), pose_compose(cam, pc), e)
+                 for pc, e in cands]
+        choice = poses[0]
+        if len(poses) > 1 and poses[1][2] < self.ambiguity_ratio * max(poses[0][2], 1e-3):
+            if mid in self._last:
+                ref = self._last[mid][3:]
+                choice = min(poses[:2], key=lambda p: quat_angle(p[0][3:], ref))
+            else:       # upright: the object's z axis closest to the torso's
+                choice = max(poses[:2], key=lambda p: quat_to_matrix(p[0][3:])[2, 2])
+        obj_t, marker_t, err = choice
+        d = Detection(oid, mid, obj_t, err, marker_t, np.asarray(corners, float))
+        if not err <= self.max_reprojection_error:
+            return d, False
+        self._last[mid] = obj_t
+        return d, True
 
 
 def choose_reprojection_limit(reprojection_errors, position_errors, angle_errors_deg, plain_view,

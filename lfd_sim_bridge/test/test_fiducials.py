@@ -186,3 +186,31 @@ def test_objects_in_plain_view_over_the_workspace_are_reported_not_dropped():
         assert seen >= 2 * len(configs) - 2   # (a block at the edge of the camera's view may be out of it)
     finally:
         sim.close()
+
+
+def test_a_partly_hidden_marker_does_not_flip_to_the_wrong_ippe_solution():
+    """The whiteboard teacher's arm over the marker holder (benchmarks/bench_fiducial_limit.py,
+    teacher seed 1, frames 38 and 45): at frame 45 a corner is mislocated and the wrong IPPE solution
+    (the holder tipped over by 112 deg) has the lower error, by a ratio of 1.88. The default
+    ambiguity ratio makes it a history decision, and the history-consistent pose's error is over the
+    limit: the marker is dropped and reported as rejected, not reported 112 deg off."""
+    from lfd_sim_bridge.fiducials import DEFAULT_AMBIGUITY_RATIO, DEFAULT_MAX_REPROJECTION_ERROR
+
+    scene = load_scene("whiteboard")
+    K = np.array([[738.644049, 0.0, 320.0], [0.0, 738.644049, 239.5], [0.0, 0.0, 1.0]])
+    cam = np.array([0.18076, 0.050514, 0.403647, 0.743106, -0.577203, 0.20769, -0.267384])
+    truth = np.array([0.63, 0.34, -0.198175, 0.0, 0.0, 0.0, 1.0])   # the holder, upright (ground truth)
+    frame38 = np.array([[134.8993, 234.3627], [166.6267, 240.2643], [171.6258, 261.3368], [141.3937, 254.8993]])
+    frame45 = np.array([[137.9405, 234.6995], [166.6591, 240.4005], [171.6095, 261.2719], [140.6098, 254.8445]])
+
+    def run(ratio):
+        det = FiducialDetector.for_scene(scene, K, max_reprojection_error=DEFAULT_MAX_REPROJECTION_ERROR, ambiguity_ratio=ratio)
+        first, ok = det.estimate(frame38, 10, cam)
+        assert ok and first.object_id == "marker_holder" and np.linalg.norm(first.pose[:3] - truth[:3]) < 0.01
+        return det.estimate(frame45, 10, cam)
+
+    old, accepted = run(1.6)   # the earlier setting: reported, tipped over
+    assert accepted and np.degrees(quat_angle(old.pose[3:], truth[3:])) > 100 and old.reprojection_error < 0.5
+    d, accepted = run(DEFAULT_AMBIGUITY_RATIO)
+    assert not accepted and d.reprojection_error > DEFAULT_MAX_REPROJECTION_ERROR   # (goes to /fiducials/rejected)
+    assert np.degrees(quat_angle(d.pose[3:], truth[3:])) < 10
