@@ -18,7 +18,11 @@ executive node runs over DDS):
 3. Replay (Algorithm 5 step 5, :class:`lfd_executive.replay.TaskReplayer`): every primitive is
    executed by the arm of its exemplar's segment; the other arm holds its joint targets (and its
    grasp constraint) while it does (Pr2Sim keeps an idle arm's last targets); the classifiers see
-   both arms, both grippers and all objects (Observation.feature_vector, Ch. 5.3.2).
+   both arms, both grippers and all objects (Observation.feature_vector, Ch. 5.3.2). A plan the
+   arm cannot follow to its end (a far-away leg) is followed as far as the arm reaches
+   (:func:`reach_joint_plan`, up to 10 cm short), as the real arm ends fully extended short of
+   the grasp point; what happens next (a grasp that closes on nothing or off the leg's centre,
+   the FSA's next node) is the trial's.
 4. FSA-IC's corrections: the correction bags, or live (:func:`live_corrections`: replay,
    interrupt at the contingency, the teacher's correction from there, relearn from scratch).
 5. Judge: :func:`lfd_sim_bridge.table_assembly.judge` (leg screwed in at least 2.5 turns and
@@ -347,14 +351,40 @@ def press_assist_depth(leg: np.ndarray, top: np.ndarray, tip_in_leg: np.ndarray,
     return height + 0.001
 
 
+REACH_SHORT_LIMIT = 0.10     # m: a plan whose poses the arm misses by more than this is not executed at all
+
+
+def reach_joint_plan(kinematics, arm: int, plan, q_seed):
+    """(joint plan, "") for a plan the arm can follow; for one it cannot (some poses beyond its
+    reach), the arm goes as far as it reaches: the plan's poses replaced by those of the IK's
+    nearest solutions (each seeded with the previous), as the real arm's controller ends fully
+    extended short of a grasp point it cannot reach (thesis Ch. 5.4.2's far-away leg); the second
+    element then says how far short. Raises replay.Unreachable beyond ``REACH_SHORT_LIMIT``."""
+    from copy import copy
+
+    from lfd_executive.replay import Unreachable, joint_plan
+
+    try:
+        return joint_plan(kinematics, arm, plan, q_seed), ""
+    except Unreachable as exc:
+        ik = kinematics.ik_trajectory(arm, plan.poses, q_seed)
+        worst = float(np.max(ik.pos_err))
+        if not np.isfinite(worst) or worst > REACH_SHORT_LIMIT:
+            raise
+        reached = copy(plan)
+        reached.poses = np.array([kinematics.fk(arm, q) for q in ik.q], float)
+        return joint_plan(kinematics, arm, reached, q_seed), f"{exc}: went as far as the arm reaches ({worst * 1000:.0f} mm short)"
+
+
 def make_operator_robot(sim, kinematics, object_ids, operator: SimulatedOperator, use_fiducials: bool = True):
     """The replay Robot on ``sim`` (offline.SimRobot) with ``operator`` watching every primitive."""
     from lfd_executive.offline import SimRobot
-    from lfd_executive.replay import joint_plan
 
     class OperatorRobot(SimRobot):
         def execute_plan(self, arm, plan, cancel):
-            jp = joint_plan(self.kinematics, arm, plan, self.sim.arm_positions(arm))
+            jp, short = reach_joint_plan(self.kinematics, arm, plan, self.sim.arm_positions(arm))
+            if short:
+                self.short.append(short)
             g = jp.grippers
             closing = np.flatnonzero((g[1:] <= 0.0) & (g[:-1] > 0.0))
             parts = [(0, len(g))] if not len(closing) else [(0, int(closing[0]) + 1), (int(closing[0]), len(g))]
@@ -366,9 +396,11 @@ def make_operator_robot(sim, kinematics, object_ids, operator: SimulatedOperator
                                         stop_event=cancel, settle=0.3 if n == len(parts) - 1 else 0.0):
                     return False, "interrupted"
             operator.after_primitive(self.sim, arm)
-            return True, ""
+            return True, short
 
-    return OperatorRobot(sim, kinematics, object_ids, use_fiducials=use_fiducials)
+    robot = OperatorRobot(sim, kinematics, object_ids, use_fiducials=use_fiducials)
+    robot.short = []           # the plans the arm could not fully follow (reach_joint_plan)
+    return robot
 
 
 # -- trials -------------------------------------------------------------------------------------------
@@ -418,8 +450,11 @@ def run_trial(model, method: str, configuration: dict, *, assists: bool, seed: i
         sim.step(int(round(1.0 / sim.dt)))
         # a replay stopped by a plan the arm cannot follow before it ever held the leg: out of reach
         # (the judge's reason for it), as the far-away trials fail on the real robot
-        unreachable = result.message.startswith("unreachable") and not sim.table_assembly.screw.state.leg_ever_held
-        verdict = ta.judge(sim, result.message if unreachable else "")
+        # (or one that went only as far as the arm reaches, and the leg was never held)
+        never_held = not sim.table_assembly.screw.state.leg_ever_held
+        reach = result.message if result.message.startswith("unreachable") and never_held else \
+            (robot.short[0] if robot.short and never_held else "")
+        verdict = ta.judge(sim, reach)
         sim_time = sim.time
     return {"success": bool(verdict.success), "assists": operator.count, "assist_moves": operator.moves,
             "reason": verdict.reason.split(":")[0] if verdict.reason else "", "verdict": str(verdict),

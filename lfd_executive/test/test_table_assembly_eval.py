@@ -197,3 +197,32 @@ def test_operator_robot_watches_the_closing_sample_and_the_idle_arm_holds_its_po
         assert calls[1][2] == 0.0            # the plan closed the gripper after it
         assert np.max(np.abs(sim.arm_positions(1) - right0)) < 0.01
         assert np.linalg.norm(kin.fk(0, sim.arm_positions(0))[:3] - poses[-1, :3]) < 0.01
+
+
+def test_a_plan_just_beyond_reach_goes_as_far_as_the_arm_reaches():
+    """reach_joint_plan: a plan ending a few cm beyond the left arm's reach is followed as far as the
+    arm reaches (its last pose that much short of the plan's), one over 10 cm beyond is refused."""
+    from lfd_executive.dmp import DmpPlanResult
+    from lfd_executive.replay import Unreachable
+    from lfd_sim_bridge.kinematics import Pr2Kinematics
+    from lfd_sim_bridge.sim import HOME_LEFT
+
+    kin = Pr2Kinematics()
+    start = np.asarray(kin.fk(0, HOME_LEFT), float)
+    line = np.tile(start, (14, 1))
+    line[:, 0] += np.linspace(0.0, 0.52, 14)                 # straight ahead, 4 cm apart
+    err = kin.ik_trajectory(0, line, HOME_LEFT).pos_err
+    edge = int(np.argmax(err > 0.005))                        # the first pose beyond reach
+    assert 2 < edge < 10 and err[-1] > tae.REACH_SHORT_LIMIT
+
+    def plan(poses):
+        return DmpPlanResult(times=0.1 * np.arange(len(poses)), poses=poses, velocities=np.zeros((len(poses), 6)),
+                             grippers=np.full(len(poses), 0.08), at_goal=True)
+
+    jp, short = tae.reach_joint_plan(kin, 0, plan(line[: edge + 1]), HOME_LEFT)
+    assert "went as far as the arm reaches" in short
+    gap = float(np.linalg.norm(np.asarray(kin.fk(0, jp.positions[-1]))[:3] - line[edge, :3]))
+    assert gap == pytest.approx(err[edge], abs=0.003) and gap > 0.005
+    assert tae.reach_joint_plan(kin, 0, plan(line[:edge]), HOME_LEFT)[1] == ""       # within reach: as planned
+    with pytest.raises(Unreachable):
+        tae.reach_joint_plan(kin, 0, plan(line[[0, -1]]), HOME_LEFT)
