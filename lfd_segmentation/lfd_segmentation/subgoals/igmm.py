@@ -16,13 +16,18 @@ step (exact, so Rasmussen's adaptive rejection sampling is not needed for it).
 After a burn-in, the kept clustering is the sample with the highest joint likelihood of the class
 indicators (thesis Sec. 3.4.1, "as defined by Rasmussen"): we score each sample by
 ``log p(c | alpha) + log p(X | c)``, the Dirichlet-process (Chinese restaurant) probability of the
-indicators times the NIW marginal likelihood of the data they group.
+indicators times the NIW marginal likelihood of the data they group. ``fit_igmm(chains=n)`` runs n
+independent chains and keeps the best sample of all: on the Light-Chain subgoals a single chain
+can keep one light's cluster split for thousands of sweeps although the merged labelling's joint
+is hundreds of nats higher (README). Split-merge moves (Jain and Neal 2004) were tried and are not
+used: correct ones sample the posterior mass, which there favours soft splits, not the best labelling.
 
 The prior's hyperparameters are set from the data as Rasmussen does (``niw_prior_from_data``):
 ``mu0`` the data mean, an expected cluster covariance a fraction ``scale`` of the data's per-axis
 variances, and the weakest ``nu0 = d + 2`` with a finite prior mean of ``Sigma``. Rasmussen also
 puts vague priors on these hyperparameters and samples them; here they are fixed (reported with the
-result).
+result). On the Light-Chain subgoals, the (nu0, E[Sigma]) of highest marginal likelihood would not
+remove the small clusters of samples near two lights at once (they raise the joint there too).
 
 The sweep is compiled with numba; every cluster keeps the Cholesky factor of its predictive scale
 so a point costs one triangular solve per occupied cluster.
