@@ -15,7 +15,11 @@ composes the nodes as Nav2's bt_navigator composes its servers, through their in
 Every stage node is looked for before the work starts (``check``); a stage that is missing,
 refuses, answers an error, goes away while working (its interface disappears from the graph) or
 does not answer in time raises :class:`lfd_executive.stages.StageError` naming the stage, node
-and interface. A node that exits (Ctrl-C, crash with a clean DDS exit) is noticed within about a
+and interface. The services (frames, DMP, FSA) are pure functions of their request, so a request
+left unanswered for ``retry_after`` s while its node is still there is sent again (a warning
+says so) and the first answer to either copy is taken: a request or response lost on the way
+(seen once on a machine at load 13: a relearn waited the whole 600 s for one) costs
+``retry_after``, not the job. A node that exits (Ctrl-C, crash with a clean DDS exit) is noticed within about a
 second; one killed outright only when DDS drops it (Fast DDS: its participant lease).
 
 The client node's callbacks must run on other executor threads than the one that calls these
@@ -30,7 +34,45 @@ from typing import Callable, Sequence
 
 from lfd_data import Demonstration, Segmentation
 
-from lfd_executive.stages import StageError
+from lfd_executive.stages import StageError, stage_label
+
+
+class _NoAnswer(StageError):
+    """No answer within the wait's timeout (the node still there)."""
+
+
+class _FirstAnswer:
+    """The first of several futures (copies of one request) to complete, with a future's
+    ``add_done_callback`` / ``result`` / ``exception`` (what :meth:`GraphStages._wait` uses)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._done = None
+        self._callbacks: list = []
+
+    def add(self, future) -> None:
+        future.add_done_callback(self._complete)
+
+    def _complete(self, future) -> None:
+        with self._lock:
+            if self._done is not None:
+                return
+            self._done, callbacks = future, list(self._callbacks)
+        for cb in callbacks:
+            cb(self)
+
+    def add_done_callback(self, cb) -> None:
+        with self._lock:
+            if self._done is None:
+                self._callbacks.append(cb)
+                return
+        cb(self)
+
+    def exception(self):
+        return self._done.exception()
+
+    def result(self):
+        return self._done.result()
 
 # SegmentationConfig fields a segment goal carries itself (chains, iterations, seed) or that do
 # not change the result (worker processes, reporting): the segmentation node's own for the rest.
@@ -43,13 +85,14 @@ class GraphStages:
     where = "graph"
 
     def __init__(self, node, callback_group=None, wait_timeout: float = 10.0, call_timeout: float = 600.0,
-                 dmp_window: int = 4, stop: threading.Event | None = None) -> None:
+                 dmp_window: int = 4, stop: threading.Event | None = None, retry_after: float = 60.0) -> None:
         from lfd_msgs.action import Segment
         from lfd_msgs.srv import BuildFsa, DetectFrames, LearnDmp
         from rclpy.action import ActionClient
 
         self.node = node
         self.wait_timeout, self.call_timeout = float(wait_timeout), float(call_timeout)
+        self.retry_after = float(retry_after)
         self.dmp_window = max(1, int(dmp_window))
         self.stop = stop or threading.Event()       # set when the node shuts down: abandon (and cancel) the work
         group = callback_group
@@ -110,7 +153,7 @@ class GraphStages:
             else:
                 gone_since = None
             if now > deadline:
-                raise StageError(stage, f"did not answer within {timeout:g} s")
+                raise _NoAnswer(stage, f"did not answer within {timeout:g} s")
         exc = future.exception()
         if exc is not None:
             raise StageError(stage, f"the call failed: {type(exc).__name__}: {exc}")
@@ -126,8 +169,29 @@ class GraphStages:
         self._msgs = (list(demos), msgs)
         return msgs
 
-    def _call(self, client, stage: str, request, timeout: float | None = None):
-        response = self._wait(client.call_async(request), stage, timeout)
+    def _answer(self, client, stage: str, request, future=None, cancel: threading.Event | None = None):
+        """The answer to a service request (``future``: its copy already sent, if any), sent again
+        every ``retry_after`` s without an answer while the node is there; the first answer to any
+        copy is taken. StageError after ``call_timeout`` s in all."""
+        first = _FirstAnswer()
+        first.add(client.call_async(request) if future is None else future)
+        deadline = time.monotonic() + self.call_timeout
+        sent = 1
+        while True:
+            left = deadline - time.monotonic()
+            try:
+                return self._wait(first, stage, timeout=max(0.0, min(self.retry_after, left)), cancel=cancel)
+            except _NoAnswer:
+                if time.monotonic() >= deadline:
+                    raise StageError(stage, f"did not answer within {self.call_timeout:g} s "
+                                     f"({sent} cop{'y' if sent == 1 else 'ies'} of the request sent)") from None
+            sent += 1
+            self.node.get_logger().warning(f"{stage_label(stage)}: no answer in {self.retry_after:g} s with the node "
+                                           f"still there; sending the request again (copy {sent})")
+            first.add(client.call_async(request))
+
+    def _call(self, client, stage: str, request):
+        response = self._answer(client, stage, request)
         if not response.success:
             raise StageError(stage, response.message or "failed (no message)")
         return response
@@ -209,10 +273,12 @@ class GraphStages:
         queue = list(trajectories)
         while queue or pending:
             while queue and len(pending) < self.dmp_window:
-                pending.append(self._dmp.call_async(request(*queue.pop(0))))
+                req = request(*queue.pop(0))
+                pending.append((self._dmp.call_async(req), req))
             if cancel is not None and cancel.is_set():
                 raise LearningCancelled("learning cancelled")
-            res = self._wait(pending.pop(0), "dmp", cancel=cancel)
+            future, req = pending.pop(0)
+            res = self._answer(self._dmp, "dmp", req, future=future, cancel=cancel)
             if not res.success:
                 raise StageError("dmp", f"segment {len(out) + 1} of {len(trajectories)}: {res.message}")
             out.append(dmp_from_msg(res.dmp).to_dict())

@@ -245,6 +245,59 @@ def test_fifty_demonstrations_through_every_stage(graph):
         node.destroy_node()
 
 
+def test_a_lost_stage_answer_is_asked_for_again(graph):
+    """A stage request whose answer never comes (here: a DMP request whose future is never
+    completed, as when DDS loses the request or the response) is sent again after
+    ``retry_after`` s while dmp_planner_node is there, and the answer to the copy is used; with
+    the node gone the error still names the stage (not a wait of ``call_timeout``)."""
+    import threading
+
+    import rclpy
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.executors import MultiThreadedExecutor
+    from rclpy.task import Future
+
+    from lfd_data.bags import load_demonstrations
+
+    from lfd_executive import stage_clients
+    from lfd_executive.stage_clients import GraphStages
+
+    d = load_demonstrations(BAG_PATHS[:1])[0]
+    trajectory = (d.times[:40] - d.times[0], d.ee_pose(0)[:40], d.gripper(0)[:40])
+    node = rclpy.create_node("lfd_test_lost_answer")
+    runner = MultiThreadedExecutor(num_threads=2)
+    runner.add_node(node)
+    threading.Thread(target=runner.spin, daemon=True).start()
+    lost = []
+    try:
+        stages = GraphStages(node, callback_group=ReentrantCallbackGroup(), wait_timeout=10.0, call_timeout=20.0,
+                             retry_after=0.5)
+        stages.check()
+        dmp_call = stages._dmp.call_async
+
+        def lose_the_first(request):          # the first copy's answer never arrives
+            if not lost:
+                lost.append(request)
+                dmp_call(request)              # sent, but its answer goes to a future nobody completes
+                return Future()
+            return dmp_call(request)
+
+        stages._dmp.call_async = lose_the_first
+        t0 = time.monotonic()
+        dmps = stages.learn_dmps([trajectory])
+        waited = time.monotonic() - t0
+        assert len(lost) == 1 and len(dmps) == 1 and dmps[0]["num_bases"] > 0
+        assert 0.5 <= waited < 10.0, waited
+        # every copy lost: the stage's error after call_timeout, not a hang
+        stages._dmp.call_async = lambda request: Future()
+        stages.call_timeout = 1.5
+        with pytest.raises(stage_clients.StageError, match="DMP learning.*did not answer within 1.5 s .3 copies"):
+            stages.learn_dmps([trajectory])
+    finally:
+        runner.shutdown(timeout_sec=2)
+        node.destroy_node()
+
+
 def test_sigint_while_learning_cancels_the_segment_goal(graph, tmp_path):
     """Ctrl-C while learning: learning_node ends within a few seconds, no traceback, no model, and
     its segment goal on segmentation_node is cancelled (that node is free at once). Then a new
