@@ -53,7 +53,8 @@ TASKS = {
     # nearly the same (carry to the board and the X in different categories, shared 0.96) but the X's
     # segment starts one step earlier, while the carry still moves (9-10 mm per step, 90 mm/s): planned
     # from rest, that DMP's first pen-down is 2.5-3 mm short of the board and the first stroke is drawn in
-    # the air: 0 / 3 trials (seed 0); with this setting the X starts at 2 mm per step: 3 / 3. The other
+    # the air: 0 / 3 trials (seeds 0, 1, 2 all start it so); with this setting the X starts at 2 mm per
+    # step at seeds 0 and 2: 3 / 3 each, but at seed 1 as early as with the defaults: 0 / 3. The other
     # single settings tried (nu = d + 2 or d + 1.5 for every task, nu resampled) either replay the
     # whiteboard only 2 / 3 or split pick-and-place per configuration (issue 11 notes, helper S).
     # Issue 11 asks for one setting for every task: not reached yet for the whiteboard.
