@@ -208,7 +208,10 @@ def test_interactive_correction_is_recorded_and_relearned(graph):
     before = {p: p.stat().st_mtime for p in (model / "demonstrations").rglob("*") if p.is_file()}
     relearned = work / "relearned"
     res = call_service(node, node.create_client(LearnTask, "/lfd/relearn"),
-                       LearnTask.Request(model_dir=str(relearned), seed=-1), timeout=600)
+                       # a short relearn (4 chains x 300 sweeps instead of the model's 10 x 1000): the test is of
+                       # Algorithm 5's loop (correction appended, relearned from scratch, the trial succeeds);
+                       # the thesis-scale learning is the demo_run fixture's
+                       LearnTask.Request(model_dir=str(relearned), seed=-1, chains=4, iterations=300), timeout=600)
     assert res.success, res.message
     new = TaskModel.load(relearned)
     old = TaskModel.load(model)
