@@ -309,7 +309,10 @@ def test_lfd_demo_whiteboard_draws_the_x_in_the_three_novel_configurations(tmp_p
     alone give 0 / 3, issue 11), passed to learning_node as ROS parameters, and
     replayed with Algorithm 4 in 3 novel configurations: an X in the "robot" box and no mark in the
     others, judged from the simulator's ground truth of the pen."""
-    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--task", "whiteboard", "--out", str(tmp_path)],
+    # a short learn (4 chains x 500 sweeps: 87 s against ~190 s for the thesis' 10 x 1000, measured 3 / 3 with
+    # seed 0); `lfd demo --task whiteboard` itself learns with 10 x 1000
+    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--task", "whiteboard", "--chains", "4",
+                           "--iterations", "500", "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=900, env=_own_domain())
     print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
     report = json.loads((tmp_path / "report.json").read_text())
