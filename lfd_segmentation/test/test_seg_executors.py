@@ -142,3 +142,32 @@ def test_a_chain_lost_for_good_is_an_error_naming_it_and_the_other_chains_stop(d
     while any(client.processing().values()) and time.monotonic() - t0 < 20:
         time.sleep(0.1)
     assert not any(client.processing().values()), client.processing()
+
+
+def test_segmentation_node_takes_the_executor_and_cluster_parameters():
+    """segmentation_node's `executor` / `cluster` parameters reach the config its jobs run with, and a
+    bad pair refuses the request (in this process, no job)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from lfd_msgs.srv import SegmentDemonstrations
+    from lfd_segmentation.node import SegmentationNode
+
+    started = not rclpy.ok()
+    if started:
+        rclpy.init()
+    node = SegmentationNode()
+    try:
+        req = SegmentDemonstrations.Request(seed=-1)
+        cfg = node._config(req)
+        assert (cfg.executor, cfg.cluster) == ("local", "")
+        node.set_parameters([Parameter("executor", value="dask"), Parameter("cluster", value="tcp://scheduler:8786")])
+        cfg = node._config(req)
+        assert (cfg.executor, cfg.cluster) == ("dask", "tcp://scheduler:8786")
+        node.set_parameters([Parameter("executor", value="local")])
+        with pytest.raises(DataError, match="needs executor 'dask'"):
+            node._config(req)
+    finally:
+        node.destroy_node()
+        if started:
+            rclpy.shutdown()
