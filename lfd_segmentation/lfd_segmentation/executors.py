@@ -196,7 +196,7 @@ def connect(cluster: str, jobs: int, connect_timeout: float | None = None, worke
         except Exception as exc:
             raise DataError(f"the workers of {_where(cluster)} cannot run lfd's chains ({type(exc).__name__}: {exc}); "
                             f"every worker needs lfd set up (tools/setup.sh) and started from it, e.g. "
-                            f"`.venv/bin/dask worker {cluster or 'ADDRESS'}`") from None
+                            f"`tools/with-overlay .venv/bin/dask worker {cluster or 'ADDRESS'}`") from None
         other = sorted(w for w, p in probes.items() if p["fingerprint"] != mine)
         if other:
             p = probes[other[0]]

@@ -144,6 +144,13 @@ def test_a_chain_lost_for_good_is_an_error_naming_it_and_the_other_chains_stop(d
     assert not any(client.processing().values()), client.processing()
 
 
+def test_workers_running_other_sampler_code_are_refused(cluster, monkeypatch):
+    client, local = cluster
+    monkeypatch.setattr(executors, "code_fingerprint", lambda: "0123456789abcdef")   # as if this process had other code
+    with pytest.raises(DataError, match=r"[12] worker\(s\) of the Dask scheduler at .* run other lfd_segmentation code"):
+        executors.connect(local.scheduler_address, 2)
+
+
 def test_segmentation_node_takes_the_executor_and_cluster_parameters():
     """segmentation_node's `executor` / `cluster` parameters reach the config its jobs run with, and a
     bad pair refuses the request (in this process, no job)."""
