@@ -12,7 +12,6 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import queue as queue_mod
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -200,38 +199,14 @@ def run_problems(problems: list[Problem], config: SegmentationConfig, progress: 
 
 
 def _run_pool(tasks, jobs, emit, done_count, cancel):
-    ctx = mp.get_context("spawn")
-    saved = {k: os.environ.get(k) for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-    for k in saved:
-        os.environ[k] = "1"
-    # The workers need nothing from the caller's __main__ (the worker function lives here), so it
-    # is hidden while they start: callers need no `if __name__ == "__main__"` guard.
-    main = sys.modules.get("__main__")
-    hidden = {a: main.__dict__.pop(a) for a in ("__file__",) if main is not None and a in main.__dict__}
-    spec = getattr(main, "__spec__", None) if main is not None else None
-    if main is not None:
-        main.__spec__ = None
-    # The workers start with SIGINT ignored (inherited across their exec): a Ctrl-C while they
-    # import would print their tracebacks; Ctrl-C is the parent's business (see _init_worker).
-    import signal
-    import threading
+    from lfd_segmentation.executors import spawn_environment
 
-    in_main = threading.current_thread() is threading.main_thread()
-    old_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if in_main else None
-    try:
+    ctx = mp.get_context("spawn")
+    # one thread each, SIGINT ignored while they start (Ctrl-C is the parent's business, see
+    # _init_worker), the caller's __main__ hidden (callers need no `if __name__ == "__main__"` guard)
+    with spawn_environment():
         q = ctx.Queue()
         pool = ctx.Pool(jobs, initializer=_init_worker, initargs=(q,))
-    finally:
-        if in_main:
-            signal.signal(signal.SIGINT, old_sigint)
-        if main is not None:
-            main.__dict__.update(hidden)
-            main.__spec__ = spec
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     results = {}
     try:
         pending = [pool.apply_async(_worker, (t,)) for t in tasks]
