@@ -2,8 +2,8 @@
 
 Writes DIR/fig3_2_igmm_clusters.png, fig3_3a_agents.png, fig3_3b_em_k.png, table.md,
 results.json and steps.npz. ``--scale default`` (100 novel tasks x 10 episodes x 5 repeats, IGMM
-4 chains x (250 + 250) sweeps; about 140 CPU-seconds per repeat measured part by part, so an
-estimated 10-12 min unloaded with ``--jobs 1``, 6 min with ``--jobs 2``) or ``--scale thesis``
+4 chains x (250 + 250) sweeps; 782 CPU-s measured for the 5 repeats (20.5 min wall at load
+2.5-10), so an estimated 11-13 min unloaded with ``--jobs 1``, 6-7 min with ``--jobs 2``) or ``--scale thesis``
 (1,000 x 10 x 10, one IGMM chain of 10,000 + 10,000: an estimated 7-8 min per repeat, 75-80 min
 with ``--jobs 1``); every setting can be overridden. ``--jobs N`` runs the repeats in N worker
 processes with the same results as one process.

@@ -74,9 +74,10 @@ class ExperimentConfig:
 THESIS_SCALE = ExperimentConfig()
 # The default scale: 100 novel tasks (thesis 1,000), 5 repeats (10), IGMM 4 chains x (250 + 250)
 # sweeps (one chain of 10,000 + 10,000), the highest-joint sample of the four kept: a single chain
-# can keep a light's cluster split for thousands of sweeps (README). Measured: 40 min with seed 0
-# and one chain of 1,000 + 1,000 sweeps (the same 2,000 sweeps) on the 2-core machine at load 10-23;
-# its cost is mostly the clustering (IGMM and 5 E-M fits) and the 7 gestation periods per repeat.
+# can keep a light's cluster split for thousands of sweeps (README). Measured with seed 0: 20.5 min
+# wall, 782 CPU-s, at load 2.5-10 (one chain of 1,000 + 1,000 sweeps: 40 min at load 10-23); per
+# repeat, measured part by part: about 30 CPU-s IGMM, 50 E-M (5 fits), 40 gestation (7 option
+# sets), 10 evaluation, 5 subgoal collection; so an estimated 11-13 min unloaded, 6-7 with --jobs 2.
 DEFAULT_SCALE = dataclasses.replace(THESIS_SCALE, novel_tasks=100, repeats=5, igmm_chains=4, igmm_burn_in=250,
                                     igmm_samples=250)
 
