@@ -83,6 +83,43 @@ def test_replay_in_novel_configurations_puts_the_red_block_on_the_green_one(worl
         assert ok, detail
 
 
+
+def test_asm_and_fsa_basic_fail_where_the_split_fsa_succeeds(world, model):
+    """The thesis' baselines (Ch. 5.4.1, Table 5.1: all ASM and FSA-basic trials failed) fail here too,
+    each for its own reason, in a configuration where fsa-split puts the red block on the green one.
+
+    ASM: every primitive is a choice at every step; back home after the grasp it classifies the
+    observation as the start of a reach, not a place, and loops until the loop guard stops it
+    (a guard of 4 primitives shows the loop, home -> reach; the default of 15 takes 15 s).
+    FSA-basic: the home node (L2) has two successors, place and END (perceptual aliasing); here its
+    classifier answers END with the block still in the gripper, so the replay "reaches END" and
+    the judge says the task failed.
+    """
+    from lfd_executive.demo import judge_pick_and_place
+    from lfd_executive.offline import SimRobot
+    from lfd_executive.replay import TaskReplayer
+
+    scene, sim, kin = world
+    trial = scene.with_object_poses(NOVEL[0])
+
+    sim.reset(trial)
+    result = TaskReplayer(model, SimRobot(sim, kin, model.object_ids), method="asm", max_primitives=4).run(timeout=120)
+    nodes = [r.node for r in result.executed]
+    assert not result.success
+    assert result.message == "gave up after 4 primitives without reaching END (a loop?)", result.message
+    assert nodes == ["L0", "L1", "L2", "L0"], nodes
+    sim.step(240)
+    ok, detail = judge_pick_and_place(trial, sim.world_object_poses())
+    assert not ok and detail.startswith("red block not on the green block"), detail
+
+    sim.reset(trial)
+    result = TaskReplayer(model, SimRobot(sim, kin, model.object_ids), method="fsa-basic").run(timeout=120)
+    nodes = [r.node for r in result.executed]
+    assert result.success and nodes == ["L0", "L1", "L2"], (result.message, nodes)   # END chosen at L2
+    sim.step(240)
+    ok, detail = judge_pick_and_place(trial, sim.world_object_poses())
+    assert not ok and detail.startswith("red block not on the green block"), detail
+
 def test_fsa_basic_loops_where_the_split_fsa_does_not(world, model):
     """Without splitting, 'go home' (L2) has two successors; its classifier must tell the two visits apart."""
     assert set(model.fsa_basic.successors("L2")) == {"L3", "END"}
