@@ -14,18 +14,17 @@ from lfd_executive.dmp import FORCING_DIMENSIONS, CartesianDmp, DmpPlanResult
 
 
 def dmp_to_msg(dmp: CartesianDmp) -> DmpParameters:
-    """CartesianDmp -> DmpParameters; raises DataError for a multi-turn (twist-chart) DMP, which the
-    message cannot carry yet (it has no twist axis / angle: sent without them, its turns would be lost)."""
-    if dmp.twist_axis is not None:
-        raise DataError(f"a multi-turn DMP ({dmp.twist_angle / (2 * np.pi):.2f} turns, twist chart) cannot be sent as "
-                        "lfd_msgs/DmpParameters, which has no twist axis or angle; plan it in-process "
-                        "(lfd_executive.replay.CorePlanner)")
+    """CartesianDmp -> DmpParameters (a multi-turn DMP with its twist chart: axis and total angle)."""
+    twist = dmp.twist_axis is not None
     return DmpParameters(basis=dmp.basis, num_bases=int(dmp.num_bases), k_gain=float(dmp.k_gain), d_gain=float(dmp.d_gain),
                          alpha=float(dmp.alpha), tau=float(dmp.tau), forcing_dimensions=FORCING_DIMENSIONS,
                          weights=[float(w) for w in dmp.weights.reshape(-1)], start_pose=pose_to_msg(dmp.start_pose),
                          goal_pose=pose_to_msg(dmp.goal_pose), start_gripper=float(dmp.start_gripper),
                          goal_gripper=float(dmp.goal_gripper), demo_duration=float(dmp.demo_duration),
-                         demo_start_velocity=Twist(linear=_vec(dmp.demo_start_velocity[:3]), angular=_vec(dmp.demo_start_velocity[3:])))
+                         demo_start_velocity=Twist(linear=_vec(dmp.demo_start_velocity[:3]), angular=_vec(dmp.demo_start_velocity[3:])),
+                         orientation_chart="twist" if twist else "goal",
+                         twist_axis=_vec(dmp.twist_axis if twist else np.zeros(3)),
+                         twist_angle=float(dmp.twist_angle) if twist else 0.0)
 
 
 def dmp_from_msg(m) -> CartesianDmp:
@@ -35,10 +34,15 @@ def dmp_from_msg(m) -> CartesianDmp:
                         "(3 position, 3 orientation, 1 gripper)")
     if int(m.num_bases) < 1 or len(m.weights) != FORCING_DIMENSIONS * int(m.num_bases):
         raise DataError(f"DMP has {len(m.weights)} weights for {m.forcing_dimensions} x {m.num_bases} (empty or unlearned DMP?)")
+    if m.orientation_chart not in ("", "goal", "twist"):
+        raise DataError(f"DMP orientation_chart {m.orientation_chart!r}: expected 'goal' or 'twist'")
     v = m.demo_start_velocity
+    twist = m.orientation_chart == "twist"
     return CartesianDmp(m.basis, int(m.num_bases), m.k_gain, m.d_gain, m.alpha, m.tau, np.asarray(m.weights, float),
                         pose_from_msg(m.start_pose), pose_from_msg(m.goal_pose), m.start_gripper, m.goal_gripper,
-                        m.demo_duration, [v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z])
+                        m.demo_duration, [v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z],
+                        twist_axis=[m.twist_axis.x, m.twist_axis.y, m.twist_axis.z] if twist else None,
+                        twist_angle=float(m.twist_angle) if twist else 0.0)
 
 
 def _vec(v) -> Vector3:

@@ -118,7 +118,7 @@ class DmpPlannerNode(Node):
             k_gain = float(request.k_gain) if request.k_gain > 0 else float(self.get_parameter("k_gain").value)
             dmp = CartesianDmp.fit(np.asarray(request.times, float), poses, grippers, basis=basis, num_bases=num_bases,
                                    k_gain=k_gain, name="learn_dmp request")
-            dmp_msg = dmp_to_msg(dmp)   # refuses a multi-turn DMP the message cannot carry
+            dmp_msg = dmp_to_msg(dmp)
         except DataError as exc:
             return self._fail(response, str(exc))
         except Exception as exc:  # the node keeps serving whatever arrives

@@ -132,7 +132,19 @@ def test_twist_chart_parameters_checked():
         CartesianDmp.from_dict({**d, "orientation_chart": "euler"})
     with pytest.raises(DataError, match="not supported"):
         CartesianDmp.from_dict({**d, "version": 3})
-    from lfd_executive.dmp_conversions import dmp_to_msg
+    from lfd_executive.dmp_conversions import dmp_from_msg, dmp_to_msg
 
-    with pytest.raises(DataError, match="multi-turn DMP"):
-        dmp_to_msg(CartesianDmp.from_dict(d))
+    # over DDS (lfd_msgs/DmpParameters) a multi-turn DMP keeps its chart, axis and turns; a plan
+    # from the received one is the plan from the sent one
+    sent = CartesianDmp.from_dict(d)
+    msg = dmp_to_msg(sent)
+    assert msg.orientation_chart == "twist" and msg.twist_angle == pytest.approx(4 * math.pi, rel=0.02)
+    got = dmp_from_msg(msg)
+    assert got.twist_axis == pytest.approx(sent.twist_axis) and got.twist_angle == sent.twist_angle
+    a, b = sent.plan(poses[0], grip[0], poses[-1], grip[-1]), got.plan(poses[0], grip[0], poses[-1], grip[-1])
+    assert np.allclose(a.poses, b.poses, atol=1e-6)
+    plain = dmp_to_msg(CartesianDmp.fit(t[:5], poses[:5], grip[:5]))
+    assert plain.orientation_chart == "goal" and dmp_from_msg(plain).twist_axis is None
+    msg.orientation_chart = "euler"
+    with pytest.raises(DataError, match="orientation_chart"):
+        dmp_from_msg(msg)

@@ -14,3 +14,9 @@ float64 start_gripper            # gripper opening at the start (m)
 float64 goal_gripper             # gripper opening at the end (m)
 float64 demo_duration            # duration T of the demonstration (s)
 geometry_msgs/Twist demo_start_velocity  # start velocity of the demonstration as learned (linear m/s, angular rad/s): with it a plan reproduces the exemplar
+# orientation chart: "" or "goal" (rotation vector at the goal, |rotation| < pi) or "twist"
+# (relative to the start, swing-twist, the twist about twist_axis unwrapped: a multi-turn segment
+# such as a screwing, whose demonstrated total turn twist_angle exceeds pi)
+string orientation_chart
+geometry_msgs/Vector3 twist_axis # unit axis of the twist chart (start frame), zero for the goal chart
+float64 twist_angle              # demonstrated total twist about twist_axis (rad), 0 for the goal chart
