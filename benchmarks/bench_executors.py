@@ -27,15 +27,6 @@ import time
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
-def _comparable(seg) -> str:
-    model = dict(seg.model)
-    model.pop("wall_time_s")
-    model["config"] = {k: v for k, v in model["config"].items() if k not in ("executor", "cluster", "jobs")}
-    chains = [(c.seed, c.log_likelihood, list(c.log_likelihood_trace)) for c in seg.chains]
-    labels = [(d.demo_id, d.arm, d.labels.tolist()) for d in seg.demos]
-    return json.dumps([model, chains, labels], sort_keys=True)
-
-
 def compare(args) -> int:
     from lfd_data.bags import load_demonstrations
     from lfd_segmentation import SegmentationConfig, segment_demonstrations
@@ -68,7 +59,8 @@ def compare(args) -> int:
               f"{seg.log_likelihood:.2f}; load average now {os.getloadavg()[0]:.1f}", flush=True)
     if len(out) == 2:
         (a, wa, _), (b, wb, _) = out["local"], out["dask"]
-        same = _comparable(a) == _comparable(b)
+        from lfd_segmentation.executors import result_fingerprint
+        same = result_fingerprint(a) == result_fingerprint(b)
         print(f"identical segmentations: {same}; dask - local: {wb - wa:+.1f} s ({100 * (wb - wa) / wa:+.1f} %)")
         return 0 if same else 1
     return 0

@@ -71,6 +71,20 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
+def result_fingerprint(seg) -> str:
+    """A segmentation result as JSON without what the executor may change (wall time, and the
+    executor / cluster / jobs settings): equal strings = the same segmentation (model, every
+    chain's seed and log-likelihood trace, labels, the kept chain), whichever executor ran it."""
+    import json
+
+    model = dict(seg.model)
+    model.pop("wall_time_s")
+    model["config"] = {k: v for k, v in model["config"].items() if k not in ("executor", "cluster", "jobs")}
+    chains = [(c.seed, c.log_likelihood, list(c.log_likelihood_trace)) for c in seg.chains]
+    labels = [(d.demo_id, d.arm, d.labels.tolist()) for d in seg.demos]
+    return json.dumps([model, chains, labels, seg.log_likelihood, seg.best_chain], sort_keys=True)
+
+
 def _probe() -> dict:
     """Run on every worker before the chains: can it import the sampler, and which code is it."""
     import lfd_segmentation

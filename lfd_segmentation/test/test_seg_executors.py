@@ -5,7 +5,6 @@ and bad settings or an unreachable scheduler are one-line errors before any chai
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import signal
 import socket
@@ -22,15 +21,6 @@ from seg_helpers import pick_and_place_demos
 # 2 chains of a small two-demonstration problem: each runs for about 0.4 s (4 ms a sweep on an idle
 # machine), long enough to kill its worker in the middle
 CFG = SegmentationConfig(chains=2, iterations=100, seed=7, progress_every=5)
-
-
-def _comparable(seg) -> str:
-    model = dict(seg.model)
-    model.pop("wall_time_s")
-    model["config"] = {k: v for k, v in model["config"].items() if k not in ("executor", "cluster", "jobs")}
-    chains = [(c.seed, c.log_likelihood, list(c.log_likelihood_trace)) for c in seg.chains]
-    labels = [(d.demo_id, d.arm, d.labels.tolist()) for d in seg.demos]
-    return json.dumps([model, chains, labels, seg.log_likelihood, seg.best_chain], sort_keys=True)
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +105,7 @@ def test_same_seed_same_segmentation_on_dask_even_when_a_worker_dies(demos, loca
 
     res = segment_demonstrations(demos, CFG.replace(executor="dask", cluster=local.scheduler_address), progress=progress)
     assert killed, "no chain's worker was found busy at any progress report"
-    assert _comparable(res) == _comparable(local_result)
+    assert executors.result_fingerprint(res) == executors.result_fingerprint(local_result)
     assert res.model["config"]["executor"] == "dask"
     # the killed worker's chain ran again from its start (its progress went back or repeated), to the end
     rerun = [c for c in range(CFG.chains) if any(b <= a for a, b in zip([i for ch, i in seen if ch == c],
