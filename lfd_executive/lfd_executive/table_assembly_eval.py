@@ -334,17 +334,12 @@ def press_assist_depth(leg: np.ndarray, top: np.ndarray, tip_in_leg: np.ndarray,
     first), the leg upright within the joint's tolerance and the tip more than the joint's window
     (2 mm) and at most ``MAX_ASSIST_MOVE`` above the mouth. The push ends 1 mm below the mouth, inside
     the joint's engagement window; the joint decides as always."""
-    from lfd_data.geometry import quat_to_matrix
     from lfd_sim_bridge import table_assembly as ta
 
     if engaged:
         return None
-    Rl, Rt = quat_to_matrix(np.asarray(leg[3:], float)), quat_to_matrix(np.asarray(top[3:], float))
-    n = Rt[:, 2]
-    d = leg[:3] + Rl @ tip_in_leg - (top[:3] + Rt @ ta.HOLE_IN_TOP)
-    height = float(d @ n)
-    lateral = float(np.linalg.norm(d - (d @ n) * n))
-    tilt = float(np.degrees(np.arccos(np.clip(Rl[:, 2] @ n, -1, 1))))
+    off = ta.screw_tip_offset(leg, top, tip_in_leg)
+    height, lateral, tilt = -off["depth"], off["lateral"], off["tilt_deg"]
     if not (lateral <= ta.HOLE_TOLERANCE and ta.HOLE_ABOVE < height and height + 0.001 <= MAX_ASSIST_MOVE
             and tilt <= ta.UPRIGHT_TOLERANCE_DEG):
         return None

@@ -179,6 +179,22 @@ class ScrewState:
     events: list = field(default_factory=list)    # (sim time, text)
 
 
+def screw_tip_offset(leg, top, tip_in_leg) -> dict:
+    """The screw tip relative to the hole, from the leg's and tabletop's poses (7-vectors, one
+    frame): lateral offset from the hole's axis (m), depth below its mouth (m, negative above),
+    the leg's tilt from the axis (deg), the relative yaw about it (rad)."""
+    leg, top = np.asarray(leg, float), np.asarray(top, float)
+    Rl, Rt = quat_to_matrix(leg[3:]), quat_to_matrix(top[3:])
+    n = Rt[:, 2]
+    d = leg[:3] + Rl @ np.asarray(tip_in_leg, float) - (top[:3] + Rt @ HOLE_IN_TOP)
+    along = float(d @ n)
+    lateral = float(np.linalg.norm(d - along * n))
+    tilt = float(np.degrees(np.arccos(np.clip(Rl[:, 2] @ n, -1, 1))))
+    Rrel = Rt.T @ Rl
+    psi = float(np.arctan2(Rrel[1, 0] - Rrel[0, 1], Rrel[0, 0] + Rrel[1, 1]))
+    return {"lateral": lateral, "depth": -along, "tilt_deg": tilt, "psi": psi}
+
+
 class ScrewJoint:
     """The tabletop's threaded hole and the leg's screw (module doc). Attached to a Pr2Sim."""
 
@@ -207,17 +223,7 @@ class ScrewJoint:
         hole's mouth (m, negative above), the leg's tilt from the axis (deg), relative yaw (rad)."""
         if leg is None:
             leg, top = self.poses()
-        Rl, Rt = quat_to_matrix(leg[3:]), quat_to_matrix(top[3:])
-        n = Rt[:, 2]
-        tip = leg[:3] + Rl @ self.tip_in_leg
-        hole = top[:3] + Rt @ HOLE_IN_TOP
-        d = tip - hole
-        along = float(d @ n)
-        lateral = float(np.linalg.norm(d - along * n))
-        tilt = float(np.degrees(np.arccos(np.clip(Rl[:, 2] @ n, -1, 1))))
-        Rrel = Rt.T @ Rl
-        psi = float(np.arctan2(Rrel[1, 0] - Rrel[0, 1], Rrel[0, 0] + Rrel[1, 1]))
-        return {"lateral": lateral, "depth": -along, "tilt_deg": tilt, "psi": psi}
+        return screw_tip_offset(leg, top, self.tip_in_leg)
 
     def _event(self, text: str) -> None:
         self.state.events.append((round(self.sim.time, 3), text))
