@@ -478,3 +478,106 @@ def test_ctrl_c_during_lfd_learn_says_interrupted_and_writes_nothing(tmp_path):
     assert proc.returncode == 130 and lines[-1] == "lfd learn: interrupted", err
     assert "Traceback" not in err
     assert not (tmp_path / "m").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+
+def _processes_in(folder: pathlib.Path) -> dict[int, str]:
+    """{pid: command line} of the running processes (not zombies) whose working directory is
+    ``folder`` (lfd demo starts every node of its graph in its --out folder)."""
+    out = {}
+    for proc in pathlib.Path("/proc").glob("[0-9]*"):
+        try:
+            if pathlib.Path(os.readlink(proc / "cwd")) != folder or (proc / "stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                continue
+            out[int(proc.name)] = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            pass   # (ended meanwhile, or not ours)
+    return out
+
+
+GRAPH = ("sim_bridge_node", "demo_recorder_node", "dmp_planner_node", "segmentation_node", "frame_detection_node",
+         "fsa_node", "learning_node", "executive_node")
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("when", ["while the graph comes up", "while it learns"])
+def test_sigterm_stops_lfd_demo_and_every_node_it_started(tmp_path, when):
+    """`kill PID` (SIGTERM to lfd alone, not to its process group; each node runs in a session of
+    its own) is a Ctrl-C: one line 'lfd demo: terminated', status 143, no traceback, and no node
+    process of its graph left running 5 s after it has exited. Once as soon as its first node runs
+    (the graph half up), once while the learning node learns (the whole graph up)."""
+    out_dir = tmp_path / "d"
+    proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--out", str(out_dir),
+                             "--chains", "1", "--iterations", "100000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True, env=dict(os.environ))
+    nodes: dict[int, str] = {}
+    try:
+        deadline = time.monotonic() + 120
+        if when == "while it learns":
+            for line in proc.stdout:   # printed once every node answers over DDS
+                if line.startswith("learning from") or time.monotonic() > deadline:
+                    break
+        while time.monotonic() < deadline and proc.poll() is None:
+            nodes = {p: c for p, c in _processes_in(out_dir).items() if any(exe in c for exe in GRAPH)}
+            if nodes if when == "while the graph comes up" else all(any(e in c for c in nodes.values()) for e in GRAPH):
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None and nodes, f"lfd demo ended or started no node ({proc.poll()}): {proc.stderr.read()}"
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)   # (each node: SIGINT, SIGKILL after 10 s)
+        t_exit = time.monotonic()
+        survivors = _processes_in(out_dir)
+        while survivors and time.monotonic() - t_exit < 5.0:   # (a node reparented to init may still be ending)
+            time.sleep(0.1)
+            survivors = _processes_in(out_dir)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for p in _processes_in(out_dir):   # never leave one behind for the next test
+            os.killpg(p, signal.SIGKILL)
+    assert not survivors, f"node processes left running {when}: {sorted(survivors.values())}"
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert proc.returncode == 143 and lines and lines[-1] == "lfd demo: terminated", err
+    assert "Traceback" not in err, err
+    if when == "while it learns":
+        assert len(nodes) == len(GRAPH), nodes
+
+
+def test_a_signal_that_lands_while_a_node_process_starts_waits_until_it_can_be_stopped(tmp_path, monkeypatch):
+    """SIGTERM between a node's fork and its registration (inside Popen) would leave that node
+    running unknown to stop_all: the handler's exception is raised only once it is registered."""
+    from lfd_executive import cli, processes
+
+    exe = tmp_path / "lib" / "fake_pkg" / "fake_node"
+    exe.parent.mkdir(parents=True)
+    exe.write_text("#!/bin/sh\nexec sleep 60\n")
+    exe.chmod(0o755)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path))
+    real_popen, forked = subprocess.Popen, []
+
+    def popen(*args, **kwargs):
+        proc = real_popen(*args, **kwargs)
+        forked.append(proc)
+        cli._on_sigterm(signal.SIGTERM, None)   # the signal lands after the fork, before Popen returns
+        return proc
+
+    monkeypatch.setattr(processes.subprocess, "Popen", popen)
+    before = processes.live_processes()
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        with pytest.raises(cli.Terminated):
+            processes.NodeProcess("fake_pkg", "fake_node", log_dir=tmp_path / "logs")
+        started = [p for p in processes.live_processes() if p not in before]
+        assert [p.executable for p in started] == ["fake_node"] and started[0].alive()
+        assert processes.stop_all(only=lambda p: p in started) == ["fake_node"]
+        assert not started[0].alive() and started[0] not in processes.live_processes()
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        for p in processes.live_processes():
+            if p not in before:
+                p.stop(timeout=1)
+        for proc in forked:   # (one the registry lost)
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()

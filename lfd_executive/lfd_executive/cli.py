@@ -9,8 +9,10 @@ import argparse
 import importlib
 import os
 import pathlib
+import signal
 import subprocess
 import sys
+import threading
 
 # name -> (module with add_arguments(parser) and run(args) -> int, one-line help)
 SUBCOMMANDS = {
@@ -53,13 +55,58 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, a supervisor, a CI time-out): ends a command the way Ctrl-C does, so every
+    clean-up written for Ctrl-C (``finally`` blocks, stopping the graph's node processes) runs."""
+
+
+def _interrupt(exc_type: type[BaseException]) -> None:
+    processes = sys.modules.get("lfd_executive.processes")
+    if processes is not None and processes.defer_interrupt(exc_type):
+        return   # a node process is being started: raised as soon as it is registered (and can be stopped)
+    raise exc_type()
+
+
+def _on_sigterm(signum, frame) -> None:
+    # once: a second SIGTERM while cleaning up must not abort the clean-up (which ends by itself:
+    # each node gets SIGINT, then SIGKILL after a time-out)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _interrupt(Terminated)
+
+
+def _on_sigint(signum, frame) -> None:
+    _interrupt(KeyboardInterrupt)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    prog = f"lfd{' ' + argv[0] if argv else ''}"
+    processes = sys.modules.get("lfd_executive.processes")
+    before = {id(x) for x in processes.live_processes()} if processes else set()   # (a caller's own: not ours to stop)
+    in_main_thread = threading.current_thread() is threading.main_thread()   # (signal handlers live there only)
+    previous = {}
+    if in_main_thread:
+        previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _on_sigterm)}
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:   # (not when SIGINT is ignored)
+            previous[signal.SIGINT] = signal.signal(signal.SIGINT, _on_sigint)
     try:
         return _main(argv)
+    except Terminated:   # SIGTERM while a subcommand is still being imported or parsed
+        print(f"\n{prog}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:   # Ctrl-C while a subcommand is still being imported or parsed
-        print(f"\nlfd{' ' + argv[0] if argv else ''}: interrupted", file=sys.stderr)
+        print(f"\n{prog}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        # node processes a command started and did not stop (it was interrupted, or failed while
+        # its graph came up) run in sessions of their own: nothing else would ever stop them
+        for sig in previous:   # (stop_all ends by itself: SIGINT to each node, SIGKILL after 10 s)
+            signal.signal(sig, signal.SIG_IGN)
+        processes = sys.modules.get("lfd_executive.processes")
+        if processes is not None:
+            processes.stop_all(only=lambda x: id(x) not in before)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 def _main(argv: list[str]) -> int:
@@ -90,14 +137,17 @@ def run_command(prog: str, run, args: argparse.Namespace) -> int:
     """The one rule every subcommand ends by: its own status, or one line and a non-zero status.
 
     A bad input or an unwritable output (:class:`lfd_data.DataError`, ``OSError``) -> ``prog: ...``
-    and status 1; Ctrl-C -> ``prog: interrupted`` and 130; a closed standard output (``lfd bag
-    info | head``) ends quietly with the status of a pipe (141, SIGPIPE). Anything else is a bug
-    and keeps its traceback.
+    and status 1; Ctrl-C -> ``prog: interrupted`` and 130; SIGTERM (with :func:`main`'s handler)
+    -> ``prog: terminated`` and 143; a closed standard output (``lfd bag info | head``) ends
+    quietly with the status of a pipe (141, SIGPIPE). Anything else is a bug and keeps its traceback.
     """
     from lfd_data import DataError
 
     try:
         return int(run(args) or 0)
+    except Terminated:
+        print(f"\n{prog}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f"\n{prog}: interrupted", file=sys.stderr)
         return 130

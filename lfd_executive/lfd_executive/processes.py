@@ -4,6 +4,11 @@ Used by the main job (``lfd demo``) to bring the graph up and by the test harnes
 is looked up like ``ros2 run`` does: ``<prefix>/lib/<package>/<executable>`` for each prefix of
 AMENT_PREFIX_PATH. Each process runs in its own process group (``ros2 run`` forwards no signals,
 so we signal the group) and logs to a file.
+
+Every :class:`NodeProcess` of this process is registered until it is stopped, so whatever ends the
+caller (Ctrl-C, SIGTERM, an error while the graph is still coming up) :func:`stop_all` can stop
+the nodes it left running: ``lfd`` (:func:`lfd_executive.cli.main`) calls it on its way out. The
+nodes run in sessions of their own, so a signal to the caller's process group does not reach them.
 """
 from __future__ import annotations
 
@@ -12,7 +17,24 @@ import pathlib
 import signal
 import subprocess
 import tempfile
+import threading
 import time
+
+_LIVE: list["NodeProcess"] = []   # started and not stopped yet, in start order
+_LIVE_LOCK = threading.Lock()
+# An interrupt (Ctrl-C, SIGTERM) that lands while a node process is being started, between its
+# fork and its registration, would leave it running unknown to stop_all: lfd's signal handlers
+# ask defer_interrupt() first, and the start raises it as soon as the process is registered.
+_STARTING = 0
+_PENDING: list[type[BaseException]] = []
+
+
+def defer_interrupt(exc_type: type[BaseException]) -> bool:
+    """For a signal handler: True (and ``exc_type`` raised later) while a node process is starting."""
+    if _STARTING:
+        _PENDING.append(exc_type)
+        return True
+    return False
 
 
 def find_executable(package: str, executable: str) -> pathlib.Path:
@@ -54,8 +76,19 @@ class NodeProcess:
         else:
             self.log = tempfile.NamedTemporaryFile(prefix=f"{executable}-", suffix=".log", delete=False, mode="w")
             self.log_path = pathlib.Path(self.log.name)
-        self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT, env=dict(env or os.environ),
-                                     start_new_session=True, cwd=cwd)
+        global _STARTING
+        _STARTING += 1
+        try:
+            self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT, env=dict(env or os.environ),
+                                         start_new_session=True, cwd=cwd)
+            with _LIVE_LOCK:
+                _LIVE.append(self)
+        finally:
+            _STARTING -= 1
+        if _PENDING and not _STARTING:
+            exc_type = _PENDING[0]
+            _PENDING.clear()
+            raise exc_type()
 
     def output(self) -> str:
         if not self.log.closed:
@@ -96,9 +129,43 @@ class NodeProcess:
                 except ProcessLookupError:
                     pass
                 self.proc.wait()
+        with _LIVE_LOCK:
+            if self in _LIVE:
+                _LIVE.remove(self)
         if not self.log.closed:
             self.log.close()
         return self.proc.returncode
+
+
+def live_processes() -> list[NodeProcess]:
+    """The node processes this process started and has not stopped yet (alive or not)."""
+    with _LIVE_LOCK:
+        return list(_LIVE)
+
+
+def stop_all(timeout: float = 10.0, only=None) -> list[str]:
+    """Stop every node process still registered (those ``only(p)`` accepts, if given), the last
+    started first: SIGINT to every group at once, then wait; SIGKILL to those still running after
+    ``timeout``. Returns their executables."""
+    procs = [p for p in reversed(live_processes()) if only is None or only(p)]
+    for p in procs:
+        if p.alive():
+            try:
+                os.killpg(p.proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + timeout
+    for p in procs:
+        try:
+            p.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(p.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.proc.wait()
+        p.stop()   # (ended: only unregisters it and closes its log)
+    return [p.executable for p in procs]
 
 
 def call_service(node, client, request, timeout: float = 60.0):
