@@ -130,6 +130,11 @@ def spawn_environment():
 # Dask distributed
 # ---------------------------------------------------------------------------------------------
 
+def _problem_data(blob: bytes) -> bytes:
+    """One segmentation problem's pickled data, as a task result (see run_tasks_dask)."""
+    return blob
+
+
 def _dask_chain(task_id, data, cfg_dict, seed, topic, stop_name):
     """One chain on a Dask worker: progress as worker events on ``topic``; stops when the run's
     Event ``stop_name`` is set (looked at every ``STOP_POLL_S``)."""
@@ -239,13 +244,15 @@ def run_tasks_dask(tasks, cluster: str, jobs: int, emit, done_count, cancel) -> 
     results, futures = {}, []
     try:
         client.subscribe_topic(topic, lambda event: events.put(event[1]))
-        # each problem's data travels once, not once per chain
+        # each problem's data travels once, not once per chain. It is a task's result, not
+        # scattered data: the scheduler holds the task, so when the worker that keeps the data
+        # dies it is recomputed there, where scattered data would be lost with its chains.
         data, task_of = {}, {}
         for task_id, seqs, d, cfg_dict, seed, S0_diag, frozen in tasks:
             pi = task_id[0]
             if pi not in data:
-                [data[pi]] = client.scatter([pickle.dumps((seqs, d, S0_diag, frozen), protocol=pickle.HIGHEST_PROTOCOL)],
-                                            hash=False)
+                data[pi] = client.submit(_problem_data, pickle.dumps((seqs, d, S0_diag, frozen), protocol=pickle.HIGHEST_PROTOCOL),
+                                         key=f"lfd-data-{run_id}-{pi}", pure=False)
             futures.append(client.submit(_dask_chain, task_id, data[pi], cfg_dict, seed, topic, stop_name,
                                          key=f"lfd-chain-{run_id}-{pi}-{task_id[1]}", pure=False))
             task_of[futures[-1].key] = task_id
