@@ -40,17 +40,23 @@ R = TypeVar("R")
 PARAMETER_ERRORS: tuple[type[BaseException], ...] = (DataError, ValueError, RuntimeError, OSError)
 
 
-def _interrupt_once() -> None:
-    """SIGINT raises KeyboardInterrupt once; later ones are ignored while the node cleans up.
+def _interrupt_once(raise_interrupt: bool = True) -> None:
+    """The first SIGINT ends the spin; later ones are ignored while the node cleans up.
 
     Ctrl-C in a terminal running ``ros2 launch`` delivers SIGINT twice (the terminal's, to the
     whole process group, then launch's own): the second must not interrupt the clean-up. Also
     installed when SIGINT was inherited as ignored (a background job of a script), so that
     Ctrl-C / ``kill -INT`` stops every node alike. rclpy's handler, installed after, chains to it.
+
+    ``raise_interrupt=False`` (rclpy's own handler is installed): rclpy's handler already shuts
+    the context down, which ends the spin, so no KeyboardInterrupt is raised. Raised at any
+    bytecode of the spin, it can land inside rclpy (half-built ``Task`` objects whose ``__del__``
+    then prints "Exception ignored ... AttributeError" at exit).
     """
     def on_sigint(signum, frame):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        raise KeyboardInterrupt
+        if raise_interrupt:
+            raise KeyboardInterrupt
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, on_sigint)
@@ -93,7 +99,7 @@ def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "m
 
     if executor not in ("multi", "single"):
         raise ValueError(f"executor must be 'multi' or 'single', got {executor!r}")
-    _interrupt_once()
+    _interrupt_once(raise_interrupt=not handle_signals)
     if handle_signals:
         rclpy.init(args=args)
     else:
