@@ -19,8 +19,8 @@ is tight"), arm A being the arm on the leg's side, B the other:
    until it slides in");
 3. ``switch_arms``: B grasps the top of the leg from above; A lets go, backs off and
    ``hold_tabletop``: presses on the tabletop beside the hole;
-4. ``screw``: B turns its wrist clockwise in half turns, following the thread down, until the
-   leg is tight; ``release``: B opens and both arms return home.
+4. ``screw``: B turns its hand clockwise in half turns about the hole's axis (mostly a wrist
+   roll), following the thread down, until the leg is tight; ``release``: B opens and both arms return home.
 
 Person-like variation from ``rng``: speeds, approach heights, the grasp offset along the leg, the
 first touch-down error at the hole, the spiral's phase, the turning speed, where A holds the top.
@@ -462,9 +462,49 @@ def _switch_arms(ctx, a, b) -> Iterator[ArmMotion]:
     yield ctx.motion(a, pl, "holding the tabletop")
 
 
+def _axis_rotation(axis, angle) -> np.ndarray:
+    """Rotation matrix of ``angle`` rad about the unit vector ``axis`` (Rodrigues)."""
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * (K @ K)
+
+
+def _turn_about_hole(ctx, b, turn: float, duration: float) -> ArmMotion:
+    """One turn of the screwing hand by ``turn`` rad clockwise (seen from above) about the hole's
+    axis, following the thread down by ``PITCH * turn / 2 pi``: the hand, and the leg fixed in it,
+    turn about the axis the screw turns about. (Rolling the wrist about its own axis instead turns
+    the leg about a line a few mm beside the hole's when the hand took the leg off its centre: the
+    hand then pulls the pinned leg sideways every turn, the leg is pushed out between the pads, the
+    fingers open (measured 0.038 -> 0.063 m in configuration 8) and the hand drifts off the leg's
+    axis by up to 6 mm, more each turn.)"""
+    top = ctx.poses()[ta.TABLETOP_ID]
+    n = quat_to_matrix(top[3:])[:, 2]              # the hole's axis (up)
+    hole = _hole(ctx)
+    tool0 = ctx.tool(b)
+    R0 = quat_to_matrix(tool0[3:])
+    steps = max(2, int(np.ceil(duration * RATE)) + 1)
+    s = np.linspace(0, 1, steps)
+    s = s * s * s * (10 - 15 * s + 6 * s * s)
+    poses = np.empty((steps, 7))
+    for i, si in enumerate(s):
+        R = _axis_rotation(n, -si * turn)            # clockwise seen from above: about -n
+        poses[i, :3] = hole + R @ (tool0[:3] - hole) - n * ta.PITCH * si * turn / (2 * np.pi)
+        poses[i, 3:] = matrix_to_quat(R @ R0)
+    q0 = ctx.q(b)
+    tr = ctx.kin.ik_trajectory(b, poses, q0, pos_tol=0.001, rot_tol_deg=0.5)
+    if not tr.all_ok:
+        raise TeacherError("table_assembly: the screwing hand cannot follow the thread down")
+    q = tr.q.copy()
+    q[0] = q0
+    times = np.linspace(0, duration, steps)
+    return ctx._timed(ArmMotion(arm=b, times=times, q=q, gripper=np.zeros(steps), poses=poses,
+                                steps=[("screw", 0.0, duration)]))
+
+
 def _screw_in(ctx, b) -> Iterator[ArmMotion]:
-    """Half turns of the wrist roll (about the tool's x axis, pointing down: clockwise seen from
-    above), the hand following the thread down by half the pitch each, until the leg is tight.
+    """Half turns of the hand clockwise seen from above about the hole's axis (the wrist roll
+    doing most of it), the hand following the thread down by half the pitch each, until the leg
+    is tight (:func:`_turn_about_hole`).
     The last turn stops just past tight (the rest of the thread plus ``TIGHT_OVERTURN``), as a
     person stops turning when it is tight: turning a tight leg on by up to a half turn swung the
     tabletop with it (the pads drag it by friction; measured: 24 cm, off the table)."""
@@ -478,14 +518,7 @@ def _screw_in(ctx, b) -> Iterator[ArmMotion]:
             raise TeacherError("table_assembly: the screw came out of the hole while turning")
         rest = 2 * np.pi * max(screw.screw_length - screw.state.depth, 0.0) / ta.PITCH + TIGHT_OVERTURN
         turn = min(HALF_TURN, rest)
-        q = ctx.q(b)
-        pose = _with_z(ctx.kin.fk(b, q), -ta.PITCH * turn / (2 * np.pi))
-        res = ctx.kin.ik(b, pose, q, pos_tol=0.001, rot_tol_deg=0.5, restarts=0)
-        if not res.ok:
-            raise TeacherError("table_assembly: the screwing hand cannot follow the thread down")
-        q1 = res.q.copy()
-        q1[6] += turn
-        yield ctx.joint_motion(b, q1, max(half * turn / HALF_TURN, 0.4 / ctx.speed), 0.0, "screw")
+        yield _turn_about_hole(ctx, b, turn, max(half * turn / HALF_TURN, 0.4 / ctx.speed))
     if not screw.state.tight:
         raise TeacherError(f"table_assembly: the leg is not tight after {screw.state.turns:.1f} turns")
 

@@ -6,6 +6,7 @@ benchmarks/table_assembly.py use 1x.)"""
 import numpy as np
 import pytest
 
+from lfd_data.geometry import quat_to_matrix
 from lfd_sim_bridge import table_assembly as ta
 from lfd_sim_bridge.scene import load_configurations, load_scene
 from lfd_sim_bridge.sim import Pr2Sim
@@ -91,3 +92,37 @@ def test_teacher_refuses_what_it_cannot_do():
 def ta_configurations():
     from pathlib import Path
     return Path(__file__).resolve().parents[2] / "bags" / "table_assembly" / "configurations.yaml"
+
+
+def test_the_screwing_hand_turns_the_leg_about_the_hole_and_keeps_its_grip():
+    """Demonstration configuration 8, teacher seed 36 (bag ta_06): the right hand takes the top of
+    the leg 1-2 mm off the leg's axis. Its half turns go about the hole's axis, so the pads stay on
+    the leg (the opening within 3.5 mm of the grasp's) and the hand within 3.5 mm of the leg's
+    axis through all the screwing (measured at this speed: 2.5 and 2.4 mm). Rolling the wrist
+    about its own axis pulled the pinned leg sideways every turn: the leg pushed the pads open
+    (5.7 mm here, 25 mm at 1x: 0.038 -> 0.063 m), the hand drifted 5.7 mm (1x: 10 mm) off the
+    leg's axis, and the recorded gripper signal cut the screwing into pieces."""
+    _, configs = load_configurations(ta_configurations())
+    with Pr2Sim(SCENE.with_object_poses(configs[7]), seed=31) as sim:
+        rng = np.random.default_rng(36)
+        openings, off_axis, grasped = [], [], None
+
+        def log(s):
+            openings.append(s.gripper_opening(1))
+            tool = s._link_world(s._tool[1])
+            leg = s.world_object_poses()[ta.LEG_ID]
+            a = quat_to_matrix(leg[3:])[:, 2]
+            r = tool[:3] - leg[:3]
+            off_axis.append(float(np.linalg.norm(r - (r @ a) * a)))
+
+        for m in table_assembly_motions(sim, rng, speed=SPEED):
+            screwing = m.steps[0][0] == "screw"
+            if screwing and grasped is None:
+                assert sim.held_object(1) == ta.LEG_ID
+                grasped = sim.gripper_opening(1)
+            sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper, on_step=log if screwing else None)
+        sim.step(240)
+        assert ta.judge(sim).success, ta.judge(sim)
+    assert grasped is not None and len(openings) > 100
+    assert max(abs(o - grasped) for o in openings) < 0.0035, (grasped, min(openings), max(openings))
+    assert max(off_axis) < 0.0035, max(off_axis)
