@@ -321,6 +321,33 @@ def test_empty_malformed_and_too_short_bags_are_refused_in_one_line(bad_bags, tm
     assert "Traceback" not in err and rc == status and not out.exists() and snapshot(bad_bags) == before
 
 
+
+def test_bag_check_reports_a_demonstration_too_short_for_segmentation(bad_bags, tmp_path, capsys):
+    """`lfd bag check` fails a demonstration the segmenter would refuse (the 2-step one, and one
+    step below the segmenter's minimum) and passes one of exactly that minimum."""
+    from lfd_data import SEGMENTATION_MIN_STEPS, bags, conversions
+
+    from lfd_segmentation.config import SegmentationConfig
+    from lfd_segmentation.core import segment_demonstrations
+
+    def bag_of(steps: int) -> pathlib.Path:
+        m = conversions.demonstration_to_msg(bags.read_demonstration(PP / "pp_01"))
+        m.demo_id, m.steps, m.arm_switches = f"pp_{steps}_steps", m.steps[:steps], []
+        path = tmp_path / f"s{steps}" / m.demo_id
+        bags.write_demonstration_bag(path, conversions.demonstration_from_msg(m))
+        return path
+
+    rc, out, _ = lfd(capsys, "bag", "check", bad_bags / "short")
+    assert rc == 1 and out.startswith("FAIL") and ("demonstration 'short' has 2 steps, too short for segmentation "
+                                                   f"(at least {SEGMENTATION_MIN_STEPS} are needed)") in out, out
+    below, least = bag_of(SEGMENTATION_MIN_STEPS - 1), bag_of(SEGMENTATION_MIN_STEPS)
+    rc, out, _ = lfd(capsys, "bag", "check", below)
+    assert rc == 1 and f"has {SEGMENTATION_MIN_STEPS - 1} steps, too short for segmentation" in out, out
+    with pytest.raises(DataError, match=f"has {SEGMENTATION_MIN_STEPS - 1} steps; at least {SEGMENTATION_MIN_STEPS}"):
+        segment_demonstrations(bags.read_demonstrations(below), SegmentationConfig(chains=1, iterations=1))
+    rc, out, _ = lfd(capsys, "bag", "check", least)
+    assert rc == 0 and out.startswith("OK") and f"({SEGMENTATION_MIN_STEPS} steps)" in out, out
+
 # -- services and actions over DDS --------------------------------------------------------------
 INT_LIMITS = {"int8": (-2**7, 2**7 - 1), "int16": (-2**15, 2**15 - 1), "int32": (-2**31, 2**31 - 1),
               "int64": (-2**63, 2**63 - 1), "uint8": (0, 255), "uint16": (0, 2**16 - 1), "uint32": (0, 2**32 - 1),

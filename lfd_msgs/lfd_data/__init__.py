@@ -13,6 +13,7 @@ from lfd_data.model import (  # noqa: F401
     ArmSwitch,
     ChainSummary,
     DataError,
+    SEGMENTATION_MIN_STEPS,
     DemoLabels,
     Demonstration,
     Observation,

@@ -30,6 +30,10 @@ FRAME_NONE = "none"
 FRAME_GRIPPER = "gripper"
 FRAME_WORLD = "world"
 STATE_DIMENSION_NAMES = ("x", "y", "z", "qx", "qy", "qz", "qw", "gripper")
+#: The fewest steps a demonstration must have to be segmented (the BP-AR-HMM of lfd_segmentation
+#: refuses shorter ones; ``lfd bag check`` reports them): with fewer, the autoregressive model of
+#: order r (1, 2) has hardly a step to fit and no segment boundary can be placed.
+SEGMENTATION_MIN_STEPS = 5
 
 
 class DataError(ValueError):

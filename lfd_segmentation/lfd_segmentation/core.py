@@ -19,8 +19,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from lfd_data import (ARM_LEFT, ARM_NAMES, ARM_RIGHT, ChainSummary, DataError, DemoLabels, Demonstration, Segmentation,
-                      segments_from_labels)
+from lfd_data import (ARM_LEFT, ARM_NAMES, ARM_RIGHT, SEGMENTATION_MIN_STEPS, ChainSummary, DataError, DemoLabels,
+                      Demonstration, Segmentation, segments_from_labels)
 from lfd_data.geometry import quat_make_continuous
 from lfd_segmentation.config import SegmentationConfig
 from lfd_segmentation.preprocess import (Preprocessing, check_sequences, design, fit_preprocessing, labels_for_chunks,
@@ -85,7 +85,7 @@ class FitResult:
 
 def prepare(chunks_per_seq: Sequence[Sequence[np.ndarray]], names: Sequence[str], config: SegmentationConfig,
             frozen: FrozenModes | None = None, preprocessing: Preprocessing | None = None,
-            arm: int = ARM_LEFT, min_steps: int = 5) -> Problem:
+            arm: int = ARM_LEFT, min_steps: int = SEGMENTATION_MIN_STEPS) -> Problem:
     """Validate, smooth, normalise (or use a library's ``preprocessing``) and build VAR designs."""
     config.check()
     names = list(names)
@@ -395,7 +395,7 @@ def segment_demonstrations(demos: list[Demonstration], config: SegmentationConfi
     if dup:
         raise DataError(f"duplicate demonstration ids: {dup}")
     for d in demos:
-        d.validate(min_steps=5)
+        d.validate(min_steps=SEGMENTATION_MIN_STEPS)
     config.check()
     problems, per_arm = [], []
     next_label = library.next_label() if library is not None else 0

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfd_data import DataError
+from lfd_data import SEGMENTATION_MIN_STEPS, DataError
 
 
 @dataclass
@@ -52,7 +52,8 @@ def smooth(y: np.ndarray, radius: int) -> np.ndarray:
     return (c[hi] - c[lo]) / (hi - lo)[:, None]
 
 
-def check_sequences(chunks_per_seq: list[list[np.ndarray]], names: list[str], min_steps: int = 5) -> int:
+def check_sequences(chunks_per_seq: list[list[np.ndarray]], names: list[str],
+                    min_steps: int = SEGMENTATION_MIN_STEPS) -> int:
     """Validate raw data: finite, 2-D, equal dimensions, long enough. Returns d."""
     if not chunks_per_seq:
         raise DataError("no sequences to segment")

@@ -3,8 +3,9 @@
 - ``lfd bag info BAG``: topics, message counts, time span, recording state and the
   demonstrations it holds.
 - ``lfd bag check BAG...``: every bag (or folder of bags) opens with rosbags, every message
-  decodes, it is complete (not a crashed recording) and holds a valid demonstration; demo ids
-  are unique across all bags given. Exit status 1 if any check fails.
+  decodes, it is complete (not a crashed recording) and holds a valid demonstration long enough
+  to be segmented (:data:`lfd_data.SEGMENTATION_MIN_STEPS` steps, what the BP-AR-HMM requires);
+  demo ids are unique across all bags given. Exit status 1 if any check fails.
 - ``lfd bag repair BAG``: for a bag whose recorder died (``lfd.state: recording``) or whose
   .mcap was cut short: rebuild ``metadata.yaml`` from the .mcap (recovering the readable prefix
   of a damaged file), re-derive the processed demonstration from the raw topics if it is missing
@@ -92,7 +93,7 @@ def info(path: pathlib.Path) -> int:
 
 
 def check(paths) -> int:
-    from lfd_data import DataError, bags
+    from lfd_data import SEGMENTATION_MIN_STEPS, DataError, bags
 
     failures = 0
     ids: dict[str, pathlib.Path] = {}
@@ -108,6 +109,9 @@ def check(paths) -> int:
             n = sum(1 for _ in bags.iter_messages(p))  # decodes every message
             demos = bags.read_demonstrations(p)
             for d in demos:
+                if d.num_steps < SEGMENTATION_MIN_STEPS:
+                    raise DataError(f"demonstration {d.demo_id!r} has {d.num_steps} steps, too short for segmentation "
+                                    f"(at least {SEGMENTATION_MIN_STEPS} are needed)")
                 if d.demo_id in ids:
                     raise DataError(f"demonstration id {d.demo_id!r} is also in {ids[d.demo_id]}")
                 ids[d.demo_id] = p
