@@ -1,8 +1,11 @@
 """End to end over DDS, with every node a separate process (thesis Algorithms 4-5).
 
-1. ``lfd demo`` (the README's main job) learns pick-and-place from the shipped bags with the
-   thesis' settings (10 chains x 1000 iterations) and replays it in the 5 novel configurations:
-   all 5 must put the red block on the green one (judged from the simulator's ground truth).
+1. ``lfd demo`` (the README's main job) learns pick-and-place from the shipped bags and replays
+   it in the 5 novel configurations: all 5 must put the red block on the green one (judged from
+   the simulator's ground truth). The test learns with 4 chains x 300 sweeps (about 25 s on an
+   idle machine, against about 200 s for the thesis' 10 x 1000 that ``lfd demo`` runs by default):
+   it is a test of the whole job over DDS; the thesis-scale figures are ``lfd demo``'s and
+   benchmarks/'.
 2. On a graph of our own, using that learned model: interactive correction (interrupt -> the
    robot stops -> the rest is recorded as a new demonstration -> relearn from scratch -> the
    same configuration succeeds), cancel of the replay action, and bad input (a model directory
@@ -40,7 +43,8 @@ def _own_domain() -> dict:
 def demo_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
     t0 = time.monotonic()
-    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--out", str(out)], capture_output=True,
+    proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--chains", "4", "--iterations", "300",
+                           "--out", str(out)], capture_output=True,
                           text=True, timeout=900, env=_own_domain())
     wall = time.monotonic() - t0
     print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
@@ -208,9 +212,9 @@ def test_interactive_correction_is_recorded_and_relearned(graph):
     before = {p: p.stat().st_mtime for p in (model / "demonstrations").rglob("*") if p.is_file()}
     relearned = work / "relearned"
     res = call_service(node, node.create_client(LearnTask, "/lfd/relearn"),
-                       # a short relearn (4 chains x 300 sweeps instead of the model's 10 x 1000): the test is of
-                       # Algorithm 5's loop (correction appended, relearned from scratch, the trial succeeds);
-                       # the thesis-scale learning is the demo_run fixture's
+                       # a short relearn (4 chains x 300 sweeps, as the demo_run fixture's, instead of the
+                       # thesis' 10 x 1000): the test is of Algorithm 5's loop (correction appended, relearned
+                       # from scratch, the trial succeeds)
                        LearnTask.Request(model_dir=str(relearned), seed=-1, chains=4, iterations=300), timeout=600)
     assert res.success, res.message
     new = TaskModel.load(relearned)
