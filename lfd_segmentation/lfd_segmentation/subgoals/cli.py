@@ -34,6 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--" + name.replace("_", "-"), type=typ, default=None, metavar="N",
                        help=f"override (default scale {getattr(DEFAULT_SCALE, name)}, thesis {getattr(THESIS_SCALE, name)})")
     p.add_argument("--em-k", type=int, nargs="+", default=None, metavar="K", help="E-M cluster counts (default 2 3 4 5 6)")
+    p.add_argument("--igmm-all-clusters", action="store_true",
+                   help="make every IGMM cluster an option, as the thesis does (default: degenerate clusters, fewer "
+                        "than d + 1 samples, and redundant ones, all samples inside other options' sets, are not)")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="run the repeats in N worker processes (same results as 1; default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -68,6 +71,8 @@ class _Bar:
 def run(args: argparse.Namespace) -> int:
     cfg = THESIS_SCALE if args.scale == "thesis" else DEFAULT_SCALE
     changes = {n: getattr(args, n) for n in _OVERRIDES if getattr(args, n) is not None}
+    if getattr(args, "igmm_all_clusters", False):
+        changes["igmm_option_rule"] = False
     if args.em_k is not None:
         changes["em_k"] = tuple(args.em_k)
     cfg = dataclasses.replace(cfg, **changes)
@@ -79,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"lfd subgoals: {exc}", file=sys.stderr)
         return 2
     print(f"lfd subgoals: scale {args.scale}, seed {cfg.seed}; {cfg.repeats} repeats x {cfg.novel_tasks} novel tasks x "
-          f"{cfg.episodes} episodes; {cfg.subgoal_samples} subgoal samples; IGMM {cfg.igmm_chains} chain(s) x "
+          f"{cfg.episodes} episodes; {cfg.subgoal_samples} subgoal samples ({cfg.collect_episodes_per_task} episode(s) "
+          f"per task); IGMM {cfg.igmm_chains} chain(s) x "
           f"({cfg.igmm_burn_in} + {cfg.igmm_samples}) sweeps; "
           f"E-M K = {list(cfg.em_k)} ({cfg.em_restarts} restarts); gestation {cfg.gestation_episodes} episodes; "
           f"{args.jobs} worker process{'es' if args.jobs > 1 else ''}",

@@ -4,10 +4,20 @@ Per repeat:
 
 1. subgoal discovery: the no-options agent solves tasks from the distribution (a fresh task every
    ``collect_episodes_per_task`` episodes, its top level reset) and records the agent-space state
-   whenever the salience function fires, until ``subgoal_samples`` (10,000) are collected;
+   whenever the salience function fires, until ``subgoal_samples`` (10,000) are collected. The
+   thesis does not say how many episodes a task is kept for; the default is 1, so that the
+   subgoals are independent draws over the task distribution, as the IGMM (an exchangeable model)
+   assumes. With 10 episodes per task, every task gives about 10 samples per light with the same
+   offsets to the other two lights, and the IGMM gives the tight groups of a few tasks (most often
+   tasks whose three lights are all close) clusters of their own: with seed 0, repeats 4 and 5
+   had 4 and 6 clusters; with 1 episode per task both have 3;
 2. clustering: IGMM (burn-in, then keep the best-joint-likelihood sample) and E-M for every K in
    ``em_k`` (10 restarts each);
-3. termination sets from the clusters (Mahalanobis balls), plus the hand-coded perfect sets;
+3. termination sets from the clusters (Mahalanobis balls), plus the hand-coded perfect sets; the
+   IGMM's degenerate and redundant clusters are not made options (``options.option_sets_from_clusters``,
+   a stated deviation; ``igmm_option_rule=False`` maps every cluster, as the thesis does). E-M is
+   told K, so its K clusters all become options (Figure 3.3b measures K options); what the rule
+   would drop there is reported;
 4. for every option set: a gestation period (``gestation_episodes`` episodes, each on a new task
    with the top level reset, options learning off-policy and not invocable), then the option
    policies are frozen;
@@ -31,7 +41,7 @@ import numpy as np
 from lfd_segmentation.subgoals import agents, lightchain
 from lfd_segmentation.subgoals.em import fit_em
 from lfd_segmentation.subgoals.igmm import fit_igmm
-from lfd_segmentation.subgoals.options import (TerminationSets, hand_coded_light_chain,
+from lfd_segmentation.subgoals.options import (TerminationSets, hand_coded_light_chain, option_sets_from_clusters,
                                                termination_sets_from_clusters)
 
 
@@ -39,11 +49,12 @@ from lfd_segmentation.subgoals.options import (TerminationSets, hand_coded_light
 class ExperimentConfig:
     """Defaults: the thesis' scale (Sec. 3.4.1, 3.5.2) except ``gestation_episodes`` (see README)."""
     subgoal_samples: int = 10000
-    collect_episodes_per_task: int = 10
+    collect_episodes_per_task: int = 1   # a fresh task every episode (independent subgoals; module docstring)
     igmm_burn_in: int = 10000
     igmm_samples: int = 10000
     igmm_prior_scale: float = 1.0
     igmm_chains: int = 1             # independent chains; the highest-joint sample over all of them is kept
+    igmm_option_rule: bool = True    # degenerate / redundant IGMM clusters are not made options (options.py)
     em_restarts: int = 10
     em_k: tuple = (2, 3, 4, 5, 6)
     gestation_episodes: int = 400
@@ -89,6 +100,8 @@ class RepeatResult:
     igmm_clusters: int
     igmm_alpha: float
     igmm_chain_log_joints: tuple
+    igmm_options: object                # options.OptionSelection of the IGMM clusters
+    em_rule: dict                       # K -> (degenerate, redundant) clusters the rule would drop (not applied)
     em_log_likelihood: dict
     sets: dict                          # agent name -> TerminationSets
     steps: dict                         # agent name -> (tasks, episodes)
@@ -167,14 +180,19 @@ def run_repeat(cfg: ExperimentConfig, r: int, progress=None) -> RepeatResult:
     stage["text"] = "clustering (IGMM, E-M)"
     ig = fit_igmm(X, cfg.igmm_burn_in, cfg.igmm_samples, seed=int(rng.integers(2 ** 31)),
                   prior_scale=cfg.igmm_prior_scale, chains=cfg.igmm_chains)
+    sel = option_sets_from_clusters(X, ig.labels, ig.means, ig.covariances, "IGMM")
     sets = {"hand-coded": hand_coded_light_chain(),
-            "IGMM": termination_sets_from_clusters(X, ig.labels, ig.means, ig.covariances, "IGMM")}
+            "IGMM": sel.sets if cfg.igmm_option_rule else
+            termination_sets_from_clusters(X, ig.labels, ig.means, ig.covariances, "IGMM")}
     secs["igmm"] = time.time() - t0
     em_ll = {}
+    em_rule = {}
     for k in cfg.em_k:
         em = fit_em(X, int(k), cfg.em_restarts, seed=int(rng.integers(2 ** 31)))
         sets[f"E-M ({k})"] = termination_sets_from_clusters(X, em.labels, em.means, em.covariances, f"E-M ({k})")
         em_ll[int(k)] = em.log_likelihood
+        es = option_sets_from_clusters(X, em.labels, em.means, em.covariances)
+        em_rule[int(k)] = (es.degenerate, es.redundant)
     secs["em"] = time.time() - t0 - secs["igmm"]
     tick()
     gest_tasks = [lightchain.random_task(rng) for _ in range(cfg.gestation_episodes)]
@@ -198,7 +216,7 @@ def run_repeat(cfg: ExperimentConfig, r: int, progress=None) -> RepeatResult:
         steps[name] = evaluate(cfg, tasks, seeds, s, w_opt, tick)
     secs["agents"] = time.time() - t0
     return RepeatResult(samples=samples, igmm_labels=ig.labels, igmm_clusters=ig.num_clusters, igmm_alpha=ig.alpha,
-                        igmm_chain_log_joints=ig.chain_best_log_joints,
+                        igmm_chain_log_joints=ig.chain_best_log_joints, igmm_options=sel, em_rule=em_rule,
                         em_log_likelihood=em_ll, sets=sets, steps=steps, option_success=success,
                         collect_episodes=n_episodes, seconds=secs)
 
@@ -232,6 +250,13 @@ def summarize(cfg: ExperimentConfig, results: list[RepeatResult]) -> dict:
         "agents": agents_out,
         "igmm_clusters_per_repeat": clusters,
         "igmm_found_3": int(sum(c == 3 for c in clusters)),
+        "igmm_cluster_sizes_per_repeat": [list(res.igmm_options.sizes) for res in results],
+        "igmm_options_per_repeat": [res.sets["IGMM"].count for res in results],
+        "igmm_not_options_per_repeat": [{"degenerate": list(res.igmm_options.degenerate),
+                                         "redundant": list(res.igmm_options.redundant)} if cfg.igmm_option_rule else
+                                        {"degenerate": [], "redundant": []} for res in results],
+        "em_rule_would_drop_per_repeat": [{str(k): {"degenerate": list(v[0]), "redundant": list(v[1])}
+                                           for k, v in res.em_rule.items()} for res in results],
         "igmm_alpha_per_repeat": [res.igmm_alpha for res in results],
         "igmm_chain_best_log_joints_per_repeat": [list(res.igmm_chain_log_joints) for res in results],
         "igmm_hamming_vs_light_per_repeat": [hamming_distance(res.samples[:, 6].astype(int), res.igmm_labels)
@@ -320,7 +345,12 @@ def table_markdown(summary: dict, names: list[str]) -> str:
                      f"| {per} | {succ} |")
     cl = summary["igmm_clusters_per_repeat"]
     lines.append("")
-    lines.append(f"IGMM clusters per repeat: {cl} (3 clusters in {summary['igmm_found_3']} of {len(cl)} repeats); "
+    op = summary["igmm_options_per_repeat"]
+    sizes = "; ".join("/".join(str(n) for n in sz) for sz in summary["igmm_cluster_sizes_per_repeat"])
+    lines.append(f"IGMM clusters per repeat: {cl} (3 clusters in {summary['igmm_found_3']} of {len(cl)} repeats; "
+                 f"sizes {sizes}); options made: {op} (3 in {sum(o == 3 for o in op)} of {len(op)}; "
+                 f"degenerate clusters, fewer than d + 1 samples, and redundant ones, all samples inside other "
+                 f"options' sets, are not options{'' if summary['config']['igmm_option_rule'] else ': rule off'}); "
                  f"Hamming distance to the true light colour after matching: "
                  + ", ".join(f"{h:.3f}" for h in summary["igmm_hamming_vs_light_per_repeat"]))
     return "\n".join(lines) + "\n"
