@@ -393,7 +393,7 @@ def test_every_service_survives_every_numeric_field_at_its_extremes(ros_node, st
         procs.append(start_node(pkg, exe, parameters={**params, **extra}))
     for p, (_, _, _, services) in zip(procs, NODES):
         p.wait_for(ros_node, services=[s.split(":")[1] for s in services], timeout=60)
-    answered = 0
+    answered, recording_token = 0, ""
     for p, (_, exe, _, services) in zip(procs, NODES):
         for spec in services:
             type_name, name = spec.split(":")
@@ -404,6 +404,7 @@ def test_every_service_survives_every_numeric_field_at_its_extremes(ros_node, st
                 setattr(req, field, value)
                 res = call_service(ros_node, client, req, timeout=30)
                 assert isinstance(res.message, str) and res.message, (name, field, value)
+                recording_token = getattr(res, "recording_token", "") or recording_token   # (a start that succeeded)
                 if isinstance(value, float) and not math.isfinite(value):
                     assert not res.success and "finite" in res.message, (name, field, value, res.message)
                 answered += 1
@@ -417,7 +418,9 @@ def test_every_service_survives_every_numeric_field_at_its_extremes(ros_node, st
     rec = ros_node.create_client(srv.StartRecording, "/lfd/start_recording")
     res = call_service(ros_node, rec, srv.StartRecording.Request(demo_id="../../../elsewhere/x"), 30)
     assert not res.success and "demo_id '../../../elsewhere/x' is not a safe name" in res.message
-    call_service(ros_node, ros_node.create_client(srv.StopRecording, "/lfd/stop_recording"), srv.StopRecording.Request(), 30)
+    # (ends the recording one of the extremes above started: only with its token)
+    call_service(ros_node, ros_node.create_client(srv.StopRecording, "/lfd/stop_recording"),
+                 srv.StopRecording.Request(recording_token=recording_token), 30)
     assert not (tmp_path.parent / "elsewhere").exists() and not (tmp_path / "elsewhere").exists()
     replay = ros_node.create_client(srv.Replay, "/lfd/replay")
     res = call_service(ros_node, replay, srv.Replay.Request(model_dir=str(tmp_path / "no_model"), method="wrong"), 30)

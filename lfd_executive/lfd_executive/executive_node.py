@@ -341,9 +341,10 @@ class ExecutiveNode(Node):
                     self.get_logger().error(f"the teacher could not demonstrate the correction: {taught.message}")
             else:
                 self.get_logger().info("recording the correction: demonstrate the rest of the task, then call /lfd/stop_recording "
-                                       f"(a /lfd/run_teacher meanwhile needs recording_token {start.recording_token!r})")
+                                       f"(it, and a /lfd/run_teacher meanwhile, need recording_token {start.recording_token!r})")
                 return
-            stop = wait_future(self._recorder_stop.call_async(StopRecording.Request()), 60.0, "stopping the recording")
+            stop = wait_future(self._recorder_stop.call_async(StopRecording.Request(recording_token=start.recording_token)),
+                               60.0, "stopping the recording")
             if stop.success:
                 self.corrections.append(stop.bag_path)
                 self.get_logger().info(f"correction recorded: {stop.bag_path} ({stop.num_steps} steps)")

@@ -4,14 +4,14 @@
     ros2 service call /lfd/reset_scene lfd_msgs/srv/ResetScene "{}"
     ros2 service call /lfd/start_recording lfd_msgs/srv/StartRecording "{task_name: whiteboard, required_objects: [marker_holder, checkbox_robot, checkbox_male, checkbox_female]}"
     ros2 service call /lfd/run_teacher lfd_msgs/srv/RunTeacher "{task_name: whiteboard, recording_token: <the start's recording_token>}"
-    ros2 service call /lfd/stop_recording lfd_msgs/srv/StopRecording "{}"
+    ros2 service call /lfd/stop_recording lfd_msgs/srv/StopRecording "{recording_token: <the start's recording_token>}"
 
 The table assembly (thesis Ch. 5.4.1; both arms, the closed-loop teacher of table_teacher.py):
 
     ros2 launch lfd_sim_bridge sim_recording.launch.py scene:=table_assembly bag_dir:=~/lfd_bags
     ros2 service call /lfd/start_recording lfd_msgs/srv/StartRecording "{task_name: table_assembly, required_objects: [tabletop, leg]}"
     ros2 service call /lfd/run_teacher lfd_msgs/srv/RunTeacher "{task_name: table_assembly, recording_token: <the start's recording_token>}"
-    ros2 service call /lfd/stop_recording lfd_msgs/srv/StopRecording "{}"
+    ros2 service call /lfd/stop_recording lfd_msgs/srv/StopRecording "{recording_token: <the start's recording_token>}"
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument

@@ -165,9 +165,9 @@ def _call(node, client, request, timeout: float, watch=None):
     return fut.result()
 
 
-def _stop_after_fault(node, names, procs, halt, stop_rec) -> str:
-    """After a fault during a teacher run: stop the robot and the recording where the nodes are
-    still alive; returns what the recorder answered."""
+def _stop_after_fault(node, names, procs, halt, stop_rec, token: str) -> str:
+    """After a fault during a teacher run: stop the robot and the recording (``token``: its owner
+    token) where the nodes are still alive; returns what the recorder answered."""
     from lfd_msgs.srv import StopRecording
     from std_srvs.srv import Trigger
 
@@ -177,7 +177,7 @@ def _stop_after_fault(node, names, procs, halt, stop_rec) -> str:
         if "sim_bridge_node" in alive:
             _call(node, halt, Trigger.Request(), 10)
         if "demo_recorder_node" in alive:
-            message = _call(node, stop_rec, StopRecording.Request(), 60).message
+            message = _call(node, stop_rec, StopRecording.Request(recording_token=token), 60).message
     except RuntimeError as exc:
         message = f"stopping failed: {exc}"
     return message
@@ -374,9 +374,9 @@ def run(args: argparse.Namespace) -> int:
                                                           recording_token=r.recording_token),   # this recording's owner
                           args.timeout, watch)
             except RecordingFault as fault:   # stop the robot, keep what was recorded, say what happened
-                raise RuntimeError(f"{demo_id}: {fault}; {_stop_after_fault(node, names, procs, halt, stop_rec)}") from None
+                raise RuntimeError(f"{demo_id}: {fault}; {_stop_after_fault(node, names, procs, halt, stop_rec, r.recording_token)}") from None
             recording.clear()
-            s = _call(node, stop_rec, StopRecording.Request(), 120, watch)
+            s = _call(node, stop_rec, StopRecording.Request(recording_token=r.recording_token), 120, watch)
             if not t.success:
                 raise RuntimeError(f"{demo_id}: teacher failed: {t.message} (the partial bag is kept: {s.bag_path})")
             if not s.success:

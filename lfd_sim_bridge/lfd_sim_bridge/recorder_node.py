@@ -17,7 +17,9 @@ and ``/lfd/active_arm`` (std_msgs/UInt8). Services:
   status topic (below) carries only its SHA-256, and the sim bridge refuses a ``/lfd/run_teacher``
   during the recording that does not carry the token (:func:`lfd_data.checks.check_recording_owner`),
   so a second client cannot move the robot under someone else's demonstration.
-- ``/lfd/stop_recording`` (lfd_msgs/srv/StopRecording): takes the messages the robot sent before
+- ``/lfd/stop_recording`` (lfd_msgs/srv/StopRecording): refused, the recording going on, unless
+  the request carries the recording's token (as ``/lfd/run_teacher``), so a second client cannot
+  end someone else's demonstration either. Then takes the messages the robot sent before
   the call that are still queued (until a joint state, and a ``/fiducials`` message, sent later
   arrives, or none sent before the call arrived for 3 s, resp. 1 s), then builds the
   processed demonstration with
@@ -426,6 +428,15 @@ class DemoRecorderNode(Node):
         # joint state sent before now arrived for DRAIN_IDLE_S: the robot stopped publishing).
         with self._lock:
             session = self._session
+            if session is not None:   # only the recording's caller, who holds its token, may end it
+                from lfd_data.checks import check_recording_owner
+
+                try:
+                    check_recording_owner({"state": "recording", "demo_id": session["demo_id"],
+                                           "token_sha256": session["token_sha256"]}, request.recording_token, "stop")
+                except DataError as exc:
+                    response.success, response.message = False, str(exc)
+                    return response
             if session is not None and session.get("stop_wall_ns") is not None:
                 response.success = False
                 response.message = f"already stopping {session['demo_id']!r}; wait for that answer"

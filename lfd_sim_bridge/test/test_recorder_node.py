@@ -152,15 +152,21 @@ def test_recorder_services_refusals_and_bag_contents(ros_node, start_node, tmp_p
         spin_until(ros_node, None, 1.5)
         # mid-recording the bag is already readable
         assert any(t == "/joint_states" for t, _, _ in bags.iter_messages(r.bag_path))
-        s = call_service(ros_node, stop, StopRecording.Request(), 30)
+        # only the recording's caller (who holds its token) may stop it; a refused stop leaves it recording
+        for token, why in (("", "carries no recording_token"), ("0" * 32, "is not this recording's")):
+            other = call_service(ros_node, stop, StopRecording.Request(recording_token=token), 10)
+            assert not other.success and why in other.message, other.message
+            assert "stop refused: the recorder is recording 'pp_test_01' for another caller" in other.message, other.message
+        s = call_service(ros_node, stop, StopRecording.Request(recording_token=r.recording_token), 30)
         # a recording without robot data is refused, naming it; what it has is kept
         short = StartRecording.Request(task_name="pick_and_place", demo_id="pp_short", required_objects=["red_block"])
         robot.paused = True   # no robot time passes between start and stop
         spin_until(ros_node, None, 0.2)
-        assert call_service(ros_node, start, short, 10).success
+        short_start = call_service(ros_node, start, short, 10)
+        assert short_start.success, short_start.message
         import rclpy
 
-        fut = stop.call_async(StopRecording.Request())
+        fut = stop.call_async(StopRecording.Request(recording_token=short_start.recording_token))
         spin_until(ros_node, None, 0.3)
         robot.paused = False   # the next joint state, sent after the stop, ends the drain
         rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=30)
@@ -235,7 +241,7 @@ def test_a_lagging_recorder_records_from_the_start_call_to_the_stop_call(ros_nod
         spin_until(ros_node, None, 1.0)
         _, ka0, ka1 = lagging(lambda: robot.switch_arm(0))
         spin_until(ros_node, None, 1.0)
-        s, ke0, ke1 = lagging(lambda: stop.call_async(StopRecording.Request()))
+        s, ke0, ke1 = lagging(lambda: stop.call_async(StopRecording.Request(recording_token=r.recording_token)))
     finally:
         robot.stop()
     assert s is not None and s.success, s and s.message
@@ -353,7 +359,7 @@ def test_bridge_and_recorder_record_a_teacher_demonstration(ros_node, start_node
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=120)
     t = fut.result()
     assert t is not None and t.success, t and t.message
-    s = call_service(ros_node, stop, StopRecording.Request(), 60)
+    s = call_service(ros_node, stop, StopRecording.Request(recording_token=r.recording_token), 60)
     assert s.success, s.message
     spin_until(ros_node, None, 0.5)   # the ground truth sent before the stop, still queued here
     bad = call_service(ros_node, teach, RunTeacher.Request(task_name="unknown_task"), 20)
@@ -517,7 +523,7 @@ def test_a_robot_that_goes_silent_interrupts_the_recording_and_says_so(ros_node,
         ros_node.destroy_publisher(robot.js_pub)
         assert spin_until(ros_node, lambda: status and "fault" in status[-1], 15), status
         assert "and no publisher of them left: the robot driver" in status[-1]["fault"] and status[-1]["demo_id"] == "silent"
-        res = call_service(ros_node, stop, StopRecording.Request(), 30)
+        res = call_service(ros_node, stop, StopRecording.Request(recording_token=r.recording_token), 30)
     finally:
         robot.stop()
     assert not res.success and "recording 'silent' interrupted: no /joint_states for" in res.message, res.message
@@ -561,7 +567,7 @@ def test_a_bag_that_cannot_be_written_stops_the_recording_at_once(ros_node, tmp_
         assert spin_until(ros_node, lambda: status and "fault" in status[-1], 30), status
         assert "File too large" in status[-1]["fault"] and status[-1]["demo_id"] == "full"
         spin_until(ros_node, None, 1.0)            # the robot goes on sending: nothing more is tried
-        res = call_service(ros_node, stop, StopRecording.Request(), 30)
+        res = call_service(ros_node, stop, StopRecording.Request(recording_token=r.recording_token), 30)
         assert not res.success and "recording 'full' interrupted: cannot write" in res.message, res.message
         assert proc.poll() is None
     finally:
