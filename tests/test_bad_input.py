@@ -574,6 +574,58 @@ def test_sigterm_stops_lfd_demo_and_every_node_it_started(tmp_path, when):
         assert len(nodes) == len(GRAPH), nodes
 
 
+@pytest.mark.integration
+def test_sigterm_during_lfd_record_stops_its_nodes_and_keeps_the_bag(tmp_path):
+    """`kill PID` while `lfd record` records: its sim bridge and recorder (started in sessions of
+    their own, in lfd's working folder) are stopped, one line 'lfd record: terminated', status
+    143, and the bag recorded so far is on disk: `lfd bag check` says it was not closed, `lfd bag
+    repair` recovers it."""
+    cfg = tmp_path / "configs.yaml"
+    cfg.write_text("scene: pick_and_place\nconfigurations:\n"
+                   "  - red_block: {position: [0.58, 0.27]}\n    green_block: {position: [0.68, 0.00]}\n")
+    work = tmp_path / "cwd"
+    work.mkdir()
+    out = tmp_path / "out"
+    proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "lfd"), "record", "--task", "pick_and_place", "--configurations",
+                             str(cfg), "--out", str(out), "--ground-truth-fiducials", "--real-time-factor", "1",
+                             "--domain-id", os.environ["ROS_DOMAIN_ID"]], cwd=str(work),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    nodes: dict[int, str] = {}
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:   # until the recording has written its bag
+            nodes.update({p: c for p, c in _processes_in(work).items() if p != proc.pid})   # (lfd runs there too)
+            if (out / "pp_01").is_dir() and list((out / "pp_01").glob("*.mcap")):
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None and len(nodes) == 2, f"lfd record ended or started no node ({proc.poll()}): {nodes}"
+        time.sleep(2.0)   # (the teacher moves)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        t_exit = time.monotonic()
+        survivors = _processes_in(work)
+        while survivors and time.monotonic() - t_exit < 5.0:
+            time.sleep(0.1)
+            survivors = _processes_in(work)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for p in _processes_in(work):
+            os.killpg(p, signal.SIGKILL)
+    assert not survivors, f"node processes left running: {sorted(survivors.values())}"
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert proc.returncode == 143 and lines and lines[-1] == "lfd record: terminated", err
+    assert "Traceback" not in err, err
+    from lfd_data import bags
+
+    from lfd_sim_bridge import bag_cli
+
+    assert bag_cli.check([out / "pp_01"]) == 1   # (not closed)
+    assert bag_cli.repair(out / "pp_01") == 0
+    assert sum(1 for m in bags.iter_messages(out / "pp_01") if m[0] == "/joint_states") > 10   # what was recorded is kept
+
+
 def test_a_signal_that_lands_while_a_node_process_starts_waits_until_it_can_be_stopped(tmp_path, monkeypatch):
     """SIGTERM between a node's fork and its registration (inside Popen) would leave that node
     running unknown to stop_all: the handler's exception is raised only once it is registered."""

@@ -390,8 +390,8 @@ def run(args: argparse.Namespace) -> int:
     except (RuntimeError, DataError) as exc:
         print(f"lfd record: {exc}  (node logs in {logs})", file=sys.stderr)
         code = 1
-    except KeyboardInterrupt:
-        code = 130
+    except KeyboardInterrupt:   # Ctrl-C or SIGTERM (lfd_executive.cli.Terminated): the nodes are stopped below,
+        raise                   # then lfd's run_command says 'interrupted' / 'terminated' (status 130 / 143)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
