@@ -77,18 +77,19 @@ class NodeProcess:
             self.log = tempfile.NamedTemporaryFile(prefix=f"{executable}-", suffix=".log", delete=False, mode="w")
             self.log_path = pathlib.Path(self.log.name)
         global _STARTING
-        _STARTING += 1
+        guarded = threading.current_thread() is threading.main_thread()   # (where signal handlers run)
+        _STARTING += guarded
         try:
             self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT, env=dict(env or os.environ),
                                          start_new_session=True, cwd=cwd)
             with _LIVE_LOCK:
                 _LIVE.append(self)
         finally:
-            _STARTING -= 1
-        if _PENDING and not _STARTING:
-            exc_type = _PENDING[0]
-            _PENDING.clear()
-            raise exc_type()
+            _STARTING -= guarded
+            if guarded and _PENDING and not _STARTING:   # the interrupt that landed meanwhile, now (even
+                exc_type = _PENDING[0]                   # over an error of the start itself)
+                _PENDING.clear()
+                raise exc_type()  # noqa: B012
 
     def output(self) -> str:
         if not self.log.closed:
