@@ -663,3 +663,43 @@ def test_a_signal_that_lands_while_a_node_process_starts_waits_until_it_can_be_s
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
+
+
+def test_sigterm_on_lfd_test_lets_pytest_stop_the_nodes_its_tests_started(tmp_path):
+    """`kill PID` on `lfd test`: pytest (its child) gets a SIGINT and the time to tear its fixtures
+    down, so a node process a running test started is stopped; 'lfd test: terminated', 143."""
+    exe = tmp_path / "lib" / "fake_pkg" / "fake_node"
+    exe.parent.mkdir(parents=True)
+    exe.write_text("#!/bin/sh\nexec sleep 120\n")
+    exe.chmod(0o755)
+    (tmp_path / "test_slow.py").write_text(
+        "import time\n\nimport pytest\n\nfrom lfd_executive.processes import NodeProcess\n\n\n"
+        "@pytest.fixture\ndef node(tmp_path):\n    p = NodeProcess('fake_pkg', 'fake_node', log_dir=tmp_path)\n"
+        f"    print('node', p.proc.pid, flush=True)\n    yield p\n    p.stop(timeout=5)\n\n\n"
+        "def test_slow(node):\n    time.sleep(120)\n")
+    env = {**os.environ, "AMENT_PREFIX_PATH": str(tmp_path)}
+    proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "lfd"), "test", str(tmp_path / "test_slow.py"), "-s", "-q",
+                             "-p", "no:cacheprovider", f"--rootdir={tmp_path}"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
+    pid = None
+    try:
+        deadline = time.monotonic() + 60
+        for line in proc.stdout:
+            if line.startswith("node ") or time.monotonic() > deadline:
+                pid = int(line.split()[1]) if line.startswith("node ") else None
+                break
+        assert pid is not None and proc.poll() is None, proc.stderr.read() if proc.poll() is not None else "no node"
+        time.sleep(0.5)   # (in the test's sleep)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        alive = pid is not None and pathlib.Path(f"/proc/{pid}").exists() and \
+            pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        if alive:
+            os.killpg(pid, signal.SIGKILL)
+    assert not alive, "the node process the test started was left running"
+    lines = [x for x in err.splitlines() if x.strip()]
+    assert proc.returncode == 143 and lines and lines[-1] == "lfd test: terminated", err

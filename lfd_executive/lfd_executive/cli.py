@@ -34,9 +34,26 @@ def _root() -> pathlib.Path:
 
 
 def _run_tests(args: argparse.Namespace) -> int:
-    """Run the whole test suite (pytest) from the repository root."""
+    """Run the whole test suite (pytest) from the repository root.
+
+    Interrupted, pytest is given the time to tear its fixtures down (they stop the node processes
+    the tests started, which run in sessions of their own): a terminal's Ctrl-C reaches it itself
+    (same process group); on SIGTERM it gets a SIGINT; killed only if it has not ended in 60 s.
+    (``subprocess.call`` would SIGKILL it 0.25 s after the interrupt, leaving those nodes running.)
+    """
     cmd = [sys.executable, "-m", "pytest", *args.pytest_args]
-    return subprocess.call(cmd, cwd=str(_root()))
+    proc = subprocess.Popen(cmd, cwd=str(_root()))
+    try:
+        return proc.wait()
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, Terminated):
+            proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise
 
 
 def build_parser() -> argparse.ArgumentParser:
