@@ -487,27 +487,61 @@ def test_lfd_record_stops_waiting_when_a_node_dies(ros_node):
         _call(ros_node, NeverAnswers(), None, timeout=0.2, watch=lambda: None)
 
 
-def test_ctrl_c_during_lfd_learn_says_interrupted_and_writes_nothing(tmp_path):
+@pytest.mark.parametrize("command, how", [("learn", "ctrl-c"), ("learn", "sigterm"), ("segment", "sigterm")])
+def test_ctrl_c_during_lfd_learn_says_interrupted_and_writes_nothing(tmp_path, command, how):
     """Ctrl-C (SIGINT to the command's process group, as a terminal sends it) while `lfd learn`
-    works: one line 'lfd learn: interrupted', status 130, no traceback, no model folder."""
+    works: one line 'lfd learn: interrupted', status 130, no traceback, no model folder; SIGTERM
+    to lfd alone (`kill PID`): 'terminated', 143, and no worker process of its chains is left."""
     import time
 
-    proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "lfd"), "learn", str(PP), "--out", str(tmp_path / "m"),
-                             "--chains", "2", "--iterations", "100000"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    out_path = tmp_path / ("m" if command == "learn" else "seg.json")
+    proc = subprocess.Popen([str(ROOT / ".venv" / "bin" / "lfd"), command, str(PP), "--out", str(out_path),
+                             "--chains", "2", "--iterations", "100000", "--jobs", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # even if ours is ignored
+    workers: set[int] = set()
     try:
-        time.sleep(3)   # (any moment: while importing, loading the bags or sampling)
-        os.killpg(proc.pid, signal.SIGINT)
+        # Ctrl-C at any moment (while importing, loading the bags or sampling); SIGTERM, which
+        # reaches lfd alone, once the chains' worker processes run
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < (3 if how == "ctrl-c" else 60) and proc.poll() is None:
+            workers |= {p for p, c in _children(proc.pid).items() if "multiprocessing.spawn" in c}
+            if how == "sigterm" and len(workers) >= 2:
+                time.sleep(0.5)
+                break
+            time.sleep(0.1)
+        assert how == "ctrl-c" or len(workers) >= 2, (workers, proc.poll())
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     lines = [x for x in err.replace("\r", "\n").splitlines() if x.strip()]
-    assert proc.returncode == 130 and lines[-1] == "lfd learn: interrupted", err
+    status, word = (130, "interrupted") if how == "ctrl-c" else (143, "terminated")
+    assert proc.returncode == status and lines[-1] == f"lfd {command}: {word}", err
     assert "Traceback" not in err
-    assert not (tmp_path / "m").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert not out_path.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    time.sleep(1.0)
+    left = [p for p in workers if pathlib.Path(f"/proc/{p}").exists()
+            and pathlib.Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"]
+    assert not left, f"worker processes left running: {left}"
+
+
+def _children(pid: int) -> dict[int, str]:
+    """{pid: command line} of the processes whose parent is ``pid``."""
+    out = {}
+    for stat in pathlib.Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out[int(stat.parent.name)] = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except (OSError, IndexError, ValueError):
+            pass   # (ended meanwhile)
+    return out
 
 
 

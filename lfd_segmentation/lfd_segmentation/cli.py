@@ -149,9 +149,10 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
         print(f"lfd segment: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("\nlfd segment: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt:   # lfd's run_command: 'interrupted' (130), or 'terminated' (143) on SIGTERM
+        if bar is not None:
+            bar.close()
+        raise
     nseg = sum(len(d.segments) for d in seg.demos)
     print(f"segmented {len(seg.demos)} demonstration(s) into {nseg} segments of {seg.num_motion_categories} motion "
           f"categories; log likelihood {seg.log_likelihood:.2f} (best chain {seg.best_chain}, seed {seg.seed}); "
