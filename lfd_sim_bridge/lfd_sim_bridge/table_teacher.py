@@ -471,29 +471,46 @@ def _axis_rotation(axis, angle) -> np.ndarray:
 
 def _turn_about_hole(ctx, b, turn: float, duration: float) -> ArmMotion:
     """One turn of the screwing hand by ``turn`` rad clockwise (seen from above) about the hole's
-    axis, following the thread down by ``PITCH * turn / 2 pi``: the hand, and the leg fixed in it,
-    turn about the axis the screw turns about. (Rolling the wrist about its own axis instead turns
-    the leg about a line a few mm beside the hole's when the hand took the leg off its centre: the
-    hand then pulls the pinned leg sideways every turn, the leg is pushed out between the pads, the
-    fingers open (measured 0.038 -> 0.063 m in configuration 8) and the hand drifts off the leg's
-    axis by up to 6 mm, more each turn.)"""
-    top = ctx.poses()[ta.TABLETOP_ID]
+    axis, following the thread down by ``PITCH * turn / 2 pi``, and straightening the leg onto
+    that axis on the way if it leans: the hand, and the leg fixed in it, turn about the axis the
+    screw turns about, as a person's hand follows the leg and keeps it upright. (Rolling the wrist
+    about its own axis instead turned the leg about a line a few mm beside the hole's when the
+    hand took the leg off its centre: the hand pulled the pinned leg sideways every turn, the leg
+    pushed the pads open (measured 0.038 -> 0.063 m in configuration 8) and the hand drifted off
+    the leg's axis by up to 10 mm, more each turn; a leg leaning 1-2 deg was snapped upright when
+    the thread started to hold it (``table_assembly.STAND_DEPTH``) and jerked the hand 16 mm.)"""
+    screw = ctx.sim.table_assembly.screw
+    poses_now = ctx.poses()
+    top, leg0 = poses_now[ta.TABLETOP_ID], poses_now[ta.LEG_ID]
     n = quat_to_matrix(top[3:])[:, 2]              # the hole's axis (up)
     hole = _hole(ctx)
     tool0 = ctx.tool(b)
-    R0 = quat_to_matrix(tool0[3:])
+    leg_in_tool = pose_compose(pose_inverse(tool0), leg0)
+    tool_in_leg = pose_inverse(leg_in_tool)
+    Rl0 = quat_to_matrix(leg0[3:])
+    tip0 = leg0[:3] + Rl0 @ screw.tip_in_leg
+    tip_on_axis = hole + n * float((tip0 - hole) @ n)
+    z = Rl0[:, 2]
+    c_axis = np.cross(z, n)                         # the rotation that puts the leg's axis on the hole's
+    c_angle = float(np.arctan2(np.linalg.norm(c_axis), z @ n))
+    if np.linalg.norm(c_axis) < 1e-9:
+        c_axis, c_angle = np.array([1.0, 0, 0]), 0.0
     steps = max(2, int(np.ceil(duration * RATE)) + 1)
     s = np.linspace(0, 1, steps)
     s = s * s * s * (10 - 15 * s + 6 * s * s)
     poses = np.empty((steps, 7))
     for i, si in enumerate(s):
         R = _axis_rotation(n, -si * turn)            # clockwise seen from above: about -n
-        poses[i, :3] = hole + R @ (tool0[:3] - hole) - n * ta.PITCH * si * turn / (2 * np.pi)
-        poses[i, 3:] = matrix_to_quat(R @ R0)
+        Rl = R @ _axis_rotation(c_axis, si * c_angle) @ Rl0
+        tip = hole + R @ (tip0 + si * (tip_on_axis - tip0) - hole) - n * ta.PITCH * si * turn / (2 * np.pi)
+        leg = np.concatenate([tip - Rl @ screw.tip_in_leg, matrix_to_quat(Rl)])
+        poses[i] = pose_compose(leg, tool_in_leg)
     q0 = ctx.q(b)
     tr = ctx.kin.ik_trajectory(b, poses, q0, pos_tol=0.001, rot_tol_deg=0.5)
     if not tr.all_ok:
-        raise TeacherError("table_assembly: the screwing hand cannot follow the thread down")
+        i = int(np.argmax(~tr.ok))
+        raise TeacherError(f"table_assembly: the screwing hand cannot follow the thread down "
+                           f"({tr.pos_err[i] * 1000:.1f} mm, {tr.rot_err[i]:.1f} deg off at {i}/{steps}, turn {turn:.2f})")
     q = tr.q.copy()
     q[0] = q0
     times = np.linspace(0, duration, steps)
