@@ -24,13 +24,16 @@ $LFD record --task pick_and_place --configurations bags/pick_and_place_b/configu
 $LFD record --task pick_and_place --configurations bags/pick_and_place_b/configurations.yaml --select 1 \
     --variant fast --out "$OUT/pick_and_place_b" --prefix pp_b --index-start 5 --seed 21
 # Table assembly (thesis Ch. 5.4.1; lfd_sim_bridge.table_teacher): 8 demonstrations in the
-# "straight" configurations 1-8, then the correction: the nominal grasp (not recorded) misses the
-# leg at a difficult angle (configuration 9), and the correction from the state it left is recorded
-# (is_correction). Ground-truth fiducials (see bags/README.md).
+# "straight" configurations 1-8, then the two corrections: the nominal grasp (not recorded) misses
+# the leg at a difficult angle (configuration 9) / ends short of a leg too far away (10), and the
+# correction from the state it left is recorded (is_correction). Ground-truth fiducials (see
+# bags/README.md).
 $LFD record --task table_assembly --configurations bags/table_assembly/configurations.yaml --select 1,2,3,4,5,6,7,8 \
     --ground-truth-fiducials --raw-joint-state-hz 10 --out "$OUT/table_assembly" --prefix ta --seed 31
-# (configuration 10's correction, the far leg, is not shipped: see bags/README.md)
 $LFD record --task table_assembly --configurations bags/table_assembly/configurations.yaml --select 9 \
     --correction-after nominal_grasp --ground-truth-fiducials --raw-joint-state-hz 10 \
     --out "$OUT/table_assembly_corrections" --prefix ta_corr --seed 90
+$LFD record --task table_assembly --configurations bags/table_assembly/configurations.yaml --select 10 \
+    --correction-after nominal_grasp --ground-truth-fiducials --raw-joint-state-hz 10 \
+    --out "$OUT/table_assembly_corrections" --prefix ta_corr --index-start 2 --seed 100
 $LFD bag check "$OUT/pick_and_place" "$OUT/whiteboard" "$OUT/table_assembly" "$OUT/table_assembly_corrections" "$OUT/pick_and_place_b"
