@@ -154,13 +154,20 @@ class DdsPlanner:
     def __init__(self, node: Node, group) -> None:
         self.client = node.create_client(PlanDmp, "/lfd/plan_dmp", callback_group=group)
 
-    def plan(self, dmp, arm, start_pose, start_gripper, goal_pose, goal_gripper, dt, goal_threshold, max_time):
+    def plan(self, dmp, arm, start_pose, start_gripper, goal_pose, goal_gripper, dt, goal_threshold, max_time,
+             start_velocity=None):
+        from geometry_msgs.msg import Twist, Vector3
+
         from lfd_executive.dmp import CartesianDmp
         from lfd_executive.dmp_conversions import dmp_to_msg, plan_from_msg
+
+        v = np.zeros(6) if start_velocity is None else np.asarray(start_velocity, float).reshape(6)
 
         if not self.client.wait_for_service(timeout_sec=5.0):
             raise DataError("the DMP planner (/lfd/plan_dmp) is not available")
         req = PlanDmp.Request(dmp=dmp_to_msg(CartesianDmp.from_dict(dmp)), arm=int(arm), start_pose=pose_to_msg(start_pose),
+                              start_velocity=Twist(linear=Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2])),
+                                                   angular=Vector3(x=float(v[3]), y=float(v[4]), z=float(v[5]))),
                               start_gripper=float(start_gripper), t0=0.0, goal_pose=pose_to_msg(goal_pose),
                               goal_gripper=float(goal_gripper), goal_threshold=float(goal_threshold), tau=0.0,
                               dt=float(dt), max_time=float(max_time))

@@ -11,6 +11,24 @@ from the current origin of the coordinate frame is the same as it was in the exe
 the frame's current origin is observed when the primitive starts, so the exemplar's frame pose is
 taken at the exemplar's start too (for a static object start = end; for an object the skill itself
 moves, e.g. a grasp-and-lift, only the start pose is the one the skill was aimed at).
+
+Start state (DMP eqs. 4.1-4.3: the transformation system starts at ``x0, v0``). A segment cut from
+a continuous demonstration usually starts in motion (the boundary falls while the previous skill
+is still moving), and its DMP is fitted to that motion: started at rest, the plan differs from the
+exemplar by the critically damped transient ``-v0 t exp(-sqrt(K) t / tau)`` (with ``tau`` the
+exemplar's duration, about ``0.37 v0 tau / sqrt(K)`` at its largest, at ``t = tau / sqrt(K)``). For the
+whiteboard's X (an exemplar of about 6 s that starts at 50-150 mm/s, the carry to the board still
+moving) that is 1-3 cm of lag about 0.6 s in, enough to keep the first pen-down stroke off the
+board (0 / 3 trials; 3 / 3 with the start velocity, seeds 0-2). The exemplar itself begins at the
+sample before its segment's first label (lfd_executive.learning), where the previous primitive
+ends, so the robot stands at the exemplar's start pose. The robot itself arrives at every primitive at rest (each
+joint plan ends at zero velocity and the executive waits for it), so its measured velocity is no
+help. By default (``start_velocity="exemplar"``) the plan therefore starts at the robot's current
+pose with the exemplar's own start velocity (``demo_start_velocity``, in the torso frame, the frame
+of the forcing term): the DMP's trajectory is the exemplar's, moved to the new start and goal, and
+the arm's position controller takes up the step from rest to that velocity within its first
+samples (0.1 s apart), as it does for the teacher's own trajectories. ``start_velocity="rest"``
+plans every DMP from rest (v0 = 0), as this executive did before.
 """
 from __future__ import annotations
 
@@ -27,6 +45,7 @@ from lfd_data.model import FRAME_GRIPPER, FRAME_NONE, FRAME_TORSO, FRAME_WORLD
 from lfd_executive.task_model import TaskModel, exemplar_key
 
 METHODS = ("fsa-split", "fsa-basic", "asm", "fixed-order")
+START_VELOCITIES = ("exemplar", "rest")
 END = "END"
 
 
@@ -40,16 +59,19 @@ class Robot(Protocol):
 
 class Planner(Protocol):
     def plan(self, dmp: dict, arm: int, start_pose: np.ndarray, start_gripper: float, goal_pose: np.ndarray,
-             goal_gripper: float, dt: float, goal_threshold: float, max_time: float): ...
+             goal_gripper: float, dt: float, goal_threshold: float, max_time: float,
+             start_velocity: np.ndarray | None = None): ...
 
 
 class CorePlanner:
     """Plans with lfd_executive.dmp in-process."""
 
-    def plan(self, dmp, arm, start_pose, start_gripper, goal_pose, goal_gripper, dt, goal_threshold, max_time):
+    def plan(self, dmp, arm, start_pose, start_gripper, goal_pose, goal_gripper, dt, goal_threshold, max_time,
+             start_velocity=None):
         from lfd_executive.dmp import CartesianDmp
 
-        return CartesianDmp.from_dict(dmp).plan(start_pose, start_gripper, goal_pose, goal_gripper, dt=dt,
+        return CartesianDmp.from_dict(dmp).plan(start_pose, start_gripper, goal_pose, goal_gripper,
+                                                start_velocity=start_velocity, dt=dt,
                                                 goal_threshold=goal_threshold, max_time=max_time)
 
 
@@ -175,11 +197,15 @@ class TaskReplayer:
     """Replays a learned task with one sequencing method."""
 
     def __init__(self, model: TaskModel, robot: Robot, planner: Planner | None = None, method: str = "fsa-split",
-                 dt: float = 0.1, goal_threshold: float = 0.01, max_primitives: int = 0) -> None:
+                 dt: float = 0.1, goal_threshold: float = 0.01, max_primitives: int = 0,
+                 start_velocity: str = "exemplar") -> None:
         from lfd_fsa import make_sequencer
 
         if method not in METHODS:
             raise DataError(f"unknown sequencing method {method!r}; choose one of {', '.join(METHODS)}")
+        if start_velocity not in START_VELOCITIES:
+            raise DataError(f"unknown start velocity {start_velocity!r}; choose one of {', '.join(START_VELOCITIES)}")
+        self.start_velocity = start_velocity
         self.model, self.robot, self.method = model, robot, method
         self.planner = planner or CorePlanner()
         self.dt, self.goal_threshold = dt, goal_threshold
@@ -222,6 +248,11 @@ class TaskReplayer:
             return result(False, str(exc))
         return result(True, f"reached END after {len(executed)} primitives")
 
+    def plan_start_velocity(self, dmp: dict) -> np.ndarray:
+        """The DMP's start velocity (6,: linear m/s, angular rad/s, torso frame); see the module docstring."""
+        v = dmp.get("demo_start_velocity") if self.start_velocity == "exemplar" else None
+        return np.zeros(6) if v is None else np.asarray(v, float).reshape(6)
+
     def _execute_node(self, node: str, observation: Observation, cancel) -> PrimitiveRecord:
         exemplar = self.sequencer.choose_exemplar(node, observation)
         seg = exemplar.segment
@@ -237,7 +268,8 @@ class TaskReplayer:
         demo_duration = float(self.model.dmps[key].get("demo_duration", 0.0) or 0.0)
         max_time = max(3.0, 3.0 * demo_duration)
         plan = self.planner.plan(self.model.dmps[key], seg.arm, observation.ee_pose(seg.arm), observation.gripper(seg.arm),
-                                 goal, goal_gripper, self.dt, self.goal_threshold, max_time)
+                                 goal, goal_gripper, self.dt, self.goal_threshold, max_time,
+                                 start_velocity=self.plan_start_velocity(self.model.dmps[key]))
         record = PrimitiveRecord(node=node, exemplar=key, coordinate_frame=seg.coordinate_frame or FRAME_NONE, arm=seg.arm,
                                  planned_goal=[float(x) for x in goal], planned_gripper=goal_gripper,
                                  plan_points=len(plan.times), success=False, detail="")

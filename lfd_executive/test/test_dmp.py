@@ -65,6 +65,32 @@ def test_segment_cut_mid_motion_with_start_velocity():
     assert _rmse(res.poses[:len(ps)], ps) <= 0.005 * extent(ps)
 
 
+def test_start_velocity_adds_the_critically_damped_transient():
+    """Position obeys tau^2 x'' + D tau x' + K x = (terms of s, g, x0 only), with D = 2 sqrt(K): two plans
+    from the same pose that differ only in the start velocity v0 differ by the homogeneous solution
+    v0 t exp(-sqrt(K) t / tau). So a DMP whose exemplar starts moving, planned from rest, lags its
+    exemplar by that transient (at most 0.37 |v0| tau / sqrt(K), at t = tau / sqrt(K)); planned with
+    the exemplar's start velocity it reproduces it."""
+    t, poses, grip = exemplar(50)
+    sl = slice(8, 40)      # starts while moving
+    ts, ps, gs = t[sl] - t[sl][0], poses[sl], grip[sl]
+    dmp = CartesianDmp.fit(ts, ps, gs)
+    v0 = dmp.demo_start_velocity
+    moving = dmp.plan(ps[0], gs[0], ps[-1], gs[-1], start_velocity=v0)
+    rest = dmp.plan(ps[0], gs[0], ps[-1], gs[-1])
+    n = min(len(moving.times), len(rest.times))
+    omega = math.sqrt(dmp.k_gain) / dmp.tau
+    transient = v0[None, :3] * (moving.times[:n] * np.exp(-omega * moving.times[:n]))[:, None]
+    peak = math.exp(-1.0) * np.linalg.norm(v0[:3]) / omega
+    assert peak > 0.005                                                    # 5 mm: the test is not vacuous
+    assert np.abs(moving.poses[:n, :3] - rest.poses[:n, :3] - transient).max() <= 0.01 * peak
+    assert np.linalg.norm(rest.poses[:n, :3] - moving.poses[:n, :3], axis=1).max() == pytest.approx(peak, rel=0.02)
+    m = len(ps)
+    assert _rmse(moving.poses[:m], ps) <= 0.005 * extent(ps)
+    assert np.linalg.norm(rest.poses[:m, :3] - ps[:, :3], axis=1).max() >= 0.8 * peak
+    assert rest.at_goal and moving.at_goal                                 # both still converge to the goal
+
+
 def test_translated_start_and_goal_translate_the_plan():
     t, poses, grip = exemplar(30)
     dmp = CartesianDmp.fit(t, poses, grip)
