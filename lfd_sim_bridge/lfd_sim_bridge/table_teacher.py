@@ -194,6 +194,29 @@ def _farthest_reach(ctx, arm, target, above: float) -> np.ndarray:
     return p
 
 
+LEANS_DEG = (10.0, 20.0, 30.0)
+
+
+def _leaning_grasp(ctx, arm, grasp, above: float) -> np.ndarray:
+    """A top-down grasp just beyond reach, made with the hand leaning out: turned about its
+    closing axis (so the pads still close across the leg) by the first of ``LEANS_DEG`` that the
+    arm reaches, its fingertips ahead of the wrist, as a person reaching far tips the hand over
+    (the wrist, 18 cm up the fingers, comes back by 18 cm x sin(lean)). Used by the teacher's
+    grasps near a far leg's closer end (``pull_closer``); the nominal grasp never leans."""
+    R = quat_to_matrix(grasp[3:])
+    x0, y = R[:, 0], R[:, 1]
+    sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y, grasp[2]])
+    h = np.cross(x0, y)
+    h = h * (1.0 if h @ (grasp[:3] - sh) >= 0 else -1.0)     # along the leg, away from the shoulder
+    for lean in np.deg2rad(LEANS_DEG):
+        x = np.cos(lean) * x0 + np.sin(lean) * h
+        cand = np.concatenate([grasp[:3], matrix_to_quat(np.column_stack([x, y, np.cross(x, y)]))])
+        if ctx.reachable(arm, cand) and ctx.reachable(arm, _with_z(cand, above)):
+            return cand
+    raise TeacherError(f"table_assembly: the leg at {np.round(grasp[:3], 3).tolist()} (torso frame) is out of "
+                       f"the {ARM_NAMES[arm]} arm's reach (the hand leaning out up to {LEANS_DEG[-1]:.0f} deg)")
+
+
 def _grasp_leg(ctx, arm, along: float, nominal: bool, step_reach: str, step_grasp: str,
                above_range=(0.08, 0.12)) -> Iterator[ArmMotion]:
     """Reach above the lying leg at ``along`` m from its centre along its axis, descend, close."""
@@ -206,9 +229,9 @@ def _grasp_leg(ctx, arm, along: float, nominal: bool, step_reach: str, step_gras
     above = rng.uniform(*above_range)
     if not (ctx.reachable(arm, grasp) and ctx.reachable(arm, _with_z(grasp, above))):
         if not nominal:
-            raise TeacherError(f"table_assembly: the leg at {np.round(point, 3).tolist()} (torso frame) is out of "
-                               f"the {ARM_NAMES[arm]} arm's reach")
-        grasp = _farthest_reach(ctx, arm, grasp, above)
+            grasp = _leaning_grasp(ctx, arm, grasp, above)
+        else:
+            grasp = _farthest_reach(ctx, arm, grasp, above)
     pl = ctx.planner(arm)
     if ctx.sim.gripper_target(arm) < GRIPPER_OPEN - 0.01:
         pl.grip(GRIPPER_OPEN, step_reach)

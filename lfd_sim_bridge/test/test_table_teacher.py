@@ -126,3 +126,20 @@ def test_the_screwing_hand_turns_the_leg_about_the_hole_and_keeps_its_grip():
     assert grasped is not None and len(openings) > 100
     assert max(abs(o - grasped) for o in openings) < 0.0035, (grasped, min(openings), max(openings))
     assert max(off_axis) < 0.0035, max(off_axis)
+
+
+def test_a_closer_end_just_beyond_a_top_down_reach_is_grasped_with_the_hand_leaning_out():
+    """A far-away leg (benchmarks/table_assembly.py, seed 0, far_away configuration 1) whose closer
+    end lies 7 mm beyond the left arm's top-down reach: the teacher's pull-closer grasp leans the
+    hand out about its closing axis and the pads close on the leg (before: 'out of reach', as were
+    all 4 failures of the last 8-per-group benchmark's far-away teacher runs)."""
+    cfg = {"tabletop": {"position": [0.6499, 0.0287], "yaw_deg": 3.71},
+           "leg": {"position": [0.8495, 0.3013, 0.7701], "quaternion": [0.62481899, 0.33106077, 0.33106077, 0.62481899]}}
+    with Pr2Sim(SCENE.with_object_poses(cfg), seed=1) as sim:
+        motions = table_assembly_motions(sim, 1)
+        m = next(motions)
+        assert m.steps[0][0] == "pull_closer"
+        sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper)
+        assert sim.held_object(0) == ta.LEG_ID, sim.last_grasp_miss
+        x = quat_to_matrix(sim.ee_pose(0)[3:])[:, 0]
+        assert 5.0 < np.degrees(np.arccos(-x[2])) < 35.0          # leaning, not top-down
