@@ -85,10 +85,10 @@ class ExperimentConfig:
 THESIS_SCALE = ExperimentConfig()
 # The default scale: 100 novel tasks (thesis 1,000), 5 repeats (10), IGMM 4 chains x (250 + 250)
 # sweeps (one chain of 10,000 + 10,000), the highest-joint sample of the four kept: a single chain
-# can keep a light's cluster split for thousands of sweeps (README). Measured with seed 0: 20.5 min
-# wall, 782 CPU-s, at load 2.5-10 (one chain of 1,000 + 1,000 sweeps: 40 min at load 10-23); per
-# repeat, measured part by part: about 30 CPU-s IGMM, 50 E-M (5 fits), 40 gestation (7 option
-# sets), 10 evaluation, 5 subgoal collection; so an estimated 11-13 min unloaded, 6-7 with --jobs 2.
+# can keep a light's cluster split for thousands of sweeps. Measured with seed 0: 1271 s wall at
+# load 2-7 on 2 shared cores (--jobs 1); per repeat, measured part by part: about 30 CPU-s IGMM,
+# 50 E-M (5 fits), 40 gestation (7 option sets), 10 evaluation, 22 subgoal collection (one episode
+# per task); so an estimated 12-15 min unloaded, 7-8 with --jobs 2.
 DEFAULT_SCALE = dataclasses.replace(THESIS_SCALE, novel_tasks=100, repeats=5, igmm_chains=4, igmm_burn_in=250,
                                     igmm_samples=250)
 

@@ -26,8 +26,12 @@ The prior's hyperparameters are set from the data as Rasmussen does (``niw_prior
 ``mu0`` the data mean, an expected cluster covariance a fraction ``scale`` of the data's per-axis
 variances, and the weakest ``nu0 = d + 2`` with a finite prior mean of ``Sigma``. Rasmussen also
 puts vague priors on these hyperparameters and samples them; here they are fixed (reported with the
-result). On the Light-Chain subgoals, the (nu0, E[Sigma]) of highest marginal likelihood would not
-remove the small clusters of samples near two lights at once (they raise the joint there too).
+result). The small extra clusters the IGMM kept on Light-Chain subgoals collected with 10 episodes
+per task (groups of a few tasks' samples, which share their offsets to the other lights) raise the
+joint under 10 of the 12 priors tried, the (nu0, E[Sigma]) of highest marginal likelihood too: they are
+the model's answer to dependent samples, and went away with independent ones (one episode per
+task, experiment.py); ``options.option_sets_from_clusters`` keeps any such cluster from becoming
+an option.
 
 The sweep is compiled with numba; every cluster keeps the Cholesky factor of its predictive scale
 so a point costs one triangular solve per occupied cluster.
