@@ -25,7 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frame-threshold", type=float, default=0.0, help="frame clustering distance in metres (default: lfd_frames')")
     p.add_argument("--segmentation", action="append", default=[], metavar="NAME=VALUE",
                    help="a BP-AR-HMM model setting, repeatable (lfd_segmentation.config.MODEL_PARAMETERS), e.g. "
-                        "sigma_scale=5 k_precision=100 (default: the same BP-AR-HMM defaults for every task)")
+                        "sigma_scale=5 k_precision=100 (default: the BP-AR-HMM defaults of lfd_segmentation.config)")
 
 
 class ProgressBar:

@@ -17,11 +17,10 @@ a continuous demonstration usually starts in motion (the boundary falls while th
 is still moving), and its DMP is fitted to that motion: started at rest, the plan differs from the
 exemplar by the critically damped transient ``-v0 t exp(-sqrt(K) t / tau)`` (with ``tau`` the
 exemplar's duration, about ``0.37 v0 tau / sqrt(K)`` at its largest, at ``t = tau / sqrt(K)``). For the
-whiteboard's X (an exemplar of about 6 s that starts at 50-150 mm/s, the carry to the board still
-moving) that is 1-3 cm of lag about 0.6 s in, enough to keep the first pen-down stroke off the
-board (0 / 3 trials; 3 / 3 with the start velocity, seeds 0-2). The exemplar itself begins at the
-sample before its segment's first label (lfd_executive.learning), where the previous primitive
-ends, so the robot stands at the exemplar's start pose. The robot itself arrives at every primitive at rest (each
+whiteboard's X under the shared segmentation defaults (an exemplar of about 6 s that starts at
+50 mm/s, the carry to the board still moving) that is 1 cm of lag about 0.6 s in, enough to keep
+the first pen-down stroke off the board (0 / 3 trials from rest, 2 / 3 with the start velocity,
+seeds 0 and 1; issue 11 notes). The robot itself arrives at every primitive at rest (each
 joint plan ends at zero velocity and the executive waits for it), so its measured velocity is no
 help. By default (``start_velocity="exemplar"``) the plan therefore starts at the robot's current
 pose with the exemplar's own start velocity (``demo_start_velocity``, in the torso frame, the frame

@@ -1,6 +1,4 @@
-"""The DMP start state at replay (lfd_executive.replay, module docstring "Start state") and the
-exemplar each DMP is learned from (lfd_executive.learning: a segment is the motion from the sample
-before its first label, under the VAR(1) model).
+"""The DMP start state at replay (lfd_executive.replay, module docstring "Start state").
 
 A segment cut from a continuous demonstration starts in motion. The replayer plans its DMP from
 the robot's current pose with the exemplar's own start velocity (``start_velocity="exemplar"``,
@@ -96,25 +94,3 @@ def test_an_unknown_start_velocity_policy_is_refused(model):
     with pytest.raises(DataError, match="start velocity"):
         TaskReplayer(model, RecordingRobot(), start_velocity="measured")
 
-
-def test_a_segments_dmp_starts_at_the_previous_segments_last_sample_and_the_primitives_chain(model):
-    """Under the VAR(1) model the label of step t explains y_{t-1} -> y_t, so segment [a, b] is learned
-    on y_{a-1} .. y_b: its DMP starts where the previous segment's DMP ends (no one-step jump between
-    consecutive primitives), and in the replay each plan starts at its own exemplar's start."""
-    segs = sorted((s for s in model.segmentation.segments() if s.demo_id == "syn_01"), key=lambda s: s.start)
-    demo = model.demonstration("syn_01")
-    assert [(s.start, s.end) for s in segs] == [(0, 9), (10, 19), (20, 29)]
-    dmps = [model.dmps[f"syn_01:left:{s.start}-{s.end}"] for s in segs]
-    for s, d in zip(segs, dmps):
-        first = max(s.start - 1, 0)
-        assert np.allclose(d["start_pose"], demo.left_pose[first])
-        assert np.allclose(d["goal_pose"], demo.left_pose[s.end])
-        assert d["demo_duration"] == pytest.approx(demo.times[s.end] - demo.times[first])
-    for a, b in zip(dmps, dmps[1:]):
-        assert np.allclose(a["goal_pose"], b["start_pose"])        # the exemplars chain
-    assert np.linalg.norm(demo.left_pose[10, :3] - demo.left_pose[9, :3]) > 0.009   # the step they used to skip
-    result, plans, _ = replay(model, "exemplar")
-    keys = [r.exemplar for r in result.executed]
-    assert len({k.split(":")[0] for k in keys}) == 1        # fixed-order: one demonstration's sequence
-    for plan, key in zip(plans[1:], keys[1:]):  # the robot stands at the previous plan's end (within its goal threshold)
-        assert np.linalg.norm(plan.poses[0, :3] - model.dmps[key]["start_pose"][:3]) <= 0.003   # not a step away
