@@ -58,7 +58,7 @@ TASKS = {
     # into its sample) gave 3 / 3 at seeds 0-2 but dropped the red block in pick-and-place (seeds 1, 2:
     # the carry then starts while the gripper still closes, and the gripper, planned from rest, opens
     # 5 mm: DmpParameters / PlanDmp carry no gripper start velocity). With this setting the X starts at
-    # 2 mm per step at seeds 0 and 2: 3 / 3 each (seed 0 measured again with the start velocity: 3 / 3),
+    # 2 mm per step at seeds 0 and 2: 3 / 3 each (measured again with the start velocity: 3 / 3 each),
     # but at seed 1 as early as with the defaults: 0 / 3 from rest and 0 / 3 with the start velocity
     # (the first stroke touches down before the box, as in the defaults' third configuration).
     # Issue 11 asks for one setting for every task: not reached yet for the whiteboard.
