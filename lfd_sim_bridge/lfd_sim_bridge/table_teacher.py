@@ -474,7 +474,16 @@ def _switch_arms(ctx, a, b) -> Iterator[ArmMotion]:
         raise TeacherError(f"table_assembly: the tabletop is out of the {ARM_NAMES[a]} arm's reach to hold it")
     yield ctx.motion(a, pl, "letting go of the leg")
     yield ctx.transfer(a, back, "switch_arms", mean_speed=0.10, min_time=0.8)
-    yield ctx.transfer(a, _with_z(back, rng.uniform(0.10, 0.13)), "switch_arms", mean_speed=0.12, min_time=0.8)
+    # then up, as far (10-13 cm, else 7, else 4) as the arm goes with the hand turned as it held
+    # the upright leg (fixed 10-13 cm, this was out of reach after some far legs' pull-closer)
+    lift = rng.uniform(0.10, 0.13)
+    for dz in (lift, 0.07, 0.04):
+        try:
+            up = ctx.transfer(a, _with_z(back, dz), "switch_arms", mean_speed=0.12, min_time=0.8)
+        except TeacherError:
+            continue
+        yield up
+        break
     # the hand closes well away from the leg (closing beside it would grasp it)
     pl = ctx.planner(a)
     pl.grip(0.0, "hold_tabletop")
