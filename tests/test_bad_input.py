@@ -559,6 +559,34 @@ def _processes_in(folder: pathlib.Path) -> dict[int, str]:
     return out
 
 
+def _terminate_and_reap(proc: subprocess.Popen, folder: pathlib.Path) -> tuple[str, dict[int, str]]:
+    """SIGTERM ``proc`` (an lfd command whose nodes run in ``folder``), wait for it; returns its
+    stderr and the processes still running in ``folder`` 5 s after it ended (a node reparented to
+    init may still be ending). Whatever is left is SIGKILLed, so no test leaves one for the next."""
+    survivors: dict[int, str] = {}
+    err = ""
+    try:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)   # (each node: SIGINT, SIGKILL after 10 s)
+        t_exit = time.monotonic()
+        survivors = _processes_in(folder)
+        while survivors and time.monotonic() - t_exit < 5.0:
+            time.sleep(0.1)
+            survivors = _processes_in(folder)
+    finally:
+        _reap(proc, folder)
+    return err, survivors
+
+
+def _reap(proc: subprocess.Popen, folder: pathlib.Path) -> None:
+    """Kill ``proc`` if it still runs and every process left in ``folder``."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    for p in _processes_in(folder):
+        os.killpg(p, signal.SIGKILL)
+
+
 GRAPH = ("sim_bridge_node", "demo_recorder_node", "dmp_planner_node", "segmentation_node", "frame_detection_node",
          "fsa_node", "learning_node", "executive_node")
 
@@ -587,19 +615,10 @@ def test_sigterm_stops_lfd_demo_and_every_node_it_started(tmp_path, when):
                 break
             time.sleep(0.05)
         assert proc.poll() is None and nodes, f"lfd demo ended or started no node ({proc.poll()}): {proc.stderr.read()}"
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)   # (each node: SIGINT, SIGKILL after 10 s)
-        t_exit = time.monotonic()
-        survivors = _processes_in(out_dir)
-        while survivors and time.monotonic() - t_exit < 5.0:   # (a node reparented to init may still be ending)
-            time.sleep(0.1)
-            survivors = _processes_in(out_dir)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        for p in _processes_in(out_dir):   # never leave one behind for the next test
-            os.killpg(p, signal.SIGKILL)
+    except BaseException:
+        _reap(proc, out_dir)
+        raise
+    err, survivors = _terminate_and_reap(proc, out_dir)
     assert not survivors, f"node processes left running {when}: {sorted(survivors.values())}"
     lines = [x for x in err.splitlines() if x.strip()]
     assert proc.returncode == 143 and lines and lines[-1] == "lfd demo: terminated", err
@@ -634,19 +653,10 @@ def test_sigterm_during_lfd_record_stops_its_nodes_and_keeps_the_bag(tmp_path):
             time.sleep(0.1)
         assert proc.poll() is None and len(nodes) == 2, f"lfd record ended or started no node ({proc.poll()}): {nodes}"
         time.sleep(2.0)   # (the teacher moves)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
-        t_exit = time.monotonic()
-        survivors = _processes_in(work)
-        while survivors and time.monotonic() - t_exit < 5.0:
-            time.sleep(0.1)
-            survivors = _processes_in(work)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        for p in _processes_in(work):
-            os.killpg(p, signal.SIGKILL)
+    except BaseException:
+        _reap(proc, work)
+        raise
+    err, survivors = _terminate_and_reap(proc, work)
     assert not survivors, f"node processes left running: {sorted(survivors.values())}"
     lines = [x for x in err.splitlines() if x.strip()]
     assert proc.returncode == 143 and lines and lines[-1] == "lfd record: terminated", err

@@ -9,6 +9,7 @@ from scipy.special import gammaln
 from lfd_segmentation.metrics import hamming_distance
 from lfd_segmentation.subgoals.em import fit_em
 from lfd_segmentation.subgoals.igmm import NiwPrior, fit_igmm, gibbs_sweeps, log_joint
+from lfd_segmentation.subgoals.lightchain import ring_subgoals
 
 
 def _mixture(rng, means, covs, n):
@@ -61,28 +62,13 @@ def test_single_gaussian_is_one_cluster():
     assert fit_igmm(X, burn_in=100, samples=100, seed=1).num_clusters == 1
 
 
-def _light_chain_rings(rng, tasks):
-    """Light-Chain-like subgoals without the agents: per task three uniformly placed lights and, for
-    each, a point where the agent enters its activation radius (distance U(0.8, 1), ring-shaped);
-    the agent-space features of Sec. 3.5.1 (signed N/S and E/W distances to the three lights)."""
-    from lfd_segmentation.subgoals.lightchain import agent_space_np
-    X, z = [], []
-    for _ in range(tasks):
-        lights = rng.uniform(0.0, 10.0, size=(3, 2))
-        for c in range(3):
-            r, th = rng.uniform(0.8, 1.0), rng.uniform(0.0, 2 * np.pi)
-            X.append(agent_space_np(lights[c] + r * np.array([np.cos(th), np.sin(th)]), lights)[0])
-            z.append(c)
-    return np.array(X), np.array(z)
-
-
 def test_light_chain_like_rings_give_three_clusters():
     """Non-Gaussian clusters as in the Light-Chain experiment (a ring in the own light's two
     dimensions, differences of uniforms in the other four): 3 clusters, Hamming distance to the true
     light within the ambiguity of overlapping activation radii; the kept sample is the best of the
     chains, chain 0 being the single chain of the same seed."""
     for ds in range(2):
-        X, z = _light_chain_rings(np.random.default_rng(ds), 300)
+        X, z = ring_subgoals(np.random.default_rng(ds), 300)
         r = fit_igmm(X, burn_in=80, samples=80, seed=ds, chains=2)
         assert r.num_clusters == 3, (ds, np.bincount(r.labels))
         assert hamming_distance(z, r.labels) < 0.08

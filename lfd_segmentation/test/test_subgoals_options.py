@@ -8,21 +8,8 @@ import numpy as np
 
 from lfd_segmentation.metrics import hamming_distance
 from lfd_segmentation.subgoals.igmm import fit_igmm, niw_posterior_means, niw_prior_from_data
-from lfd_segmentation.subgoals.lightchain import agent_space_np
+from lfd_segmentation.subgoals.lightchain import agent_space_np, ring_subgoals
 from lfd_segmentation.subgoals.options import option_sets_from_clusters, termination_sets_from_clusters
-
-
-def _rings(rng, tasks):
-    """Light-Chain-like subgoals: per task three uniformly placed lights and, for each, a point on
-    entering its activation radius (distance U(0.8, 1)); the 6-D agent-space features."""
-    X, z = [], []
-    for _ in range(tasks):
-        lights = rng.uniform(0.0, 10.0, size=(3, 2))
-        for c in range(3):
-            r, th = rng.uniform(0.8, 1.0), rng.uniform(0.0, 2 * np.pi)
-            X.append(agent_space_np(lights[c] + r * np.array([np.cos(th), np.sin(th)]), lights)[0])
-            z.append(c)
-    return np.array(X), np.array(z)
 
 
 def _select(X, labels, **kw):
@@ -32,7 +19,7 @@ def _select(X, labels, **kw):
 
 def test_core_and_outlier_clusters_are_not_options_the_lights_are():
     rng = np.random.default_rng(0)
-    X, z = _rings(rng, 600)
+    X, z = ring_subgoals(rng, 600)
     labels = z.copy()
     core = np.all(np.abs(X) < 2.5, axis=1)          # tasks with all three lights close: samples of several lights
     assert 10 < core.sum() < 100 and len(set(z[core])) >= 2
@@ -63,7 +50,7 @@ def test_split_light_and_genuine_extra_cluster_stay_options():
     """Over-segmentation (a light's cluster split in two along a broad dimension) still gives
     separable options: both halves stay; a fourth, distinct cluster is an option too."""
     rng = np.random.default_rng(1)
-    X, z = _rings(rng, 500)
+    X, z = ring_subgoals(rng, 500)
     labels = z.copy()
     labels[(z == 0) & (X[:, 1] > 0)] = 3             # red samples north of the green light: a half of red
     extra = np.array([5.0, -5.0, 5.0, -5.0, 5.0, -5.0]) + rng.normal(0.0, 0.3, (40, 6))

@@ -65,6 +65,22 @@ def agent_space_np(xy: np.ndarray, lights: np.ndarray) -> np.ndarray:
     return np.concatenate([xy[:, 1:2] - lights[None, :, 1], xy[:, 0:1] - lights[None, :, 0]], axis=1)
 
 
+def ring_subgoals(rng: np.random.Generator, tasks: int) -> tuple[np.ndarray, np.ndarray]:
+    """Light-Chain-like subgoals without the agents (synthetic ground truth for the clustering):
+    per task three uniformly placed lights and, for each, the point where an agent enters its
+    activation radius (distance U(0.8, 1): ring-shaped clusters); returns the agent-space features
+    of Sec. 3.5.1 (signed N/S and E/W distances to the three lights), shape (3 * tasks, 6), and the
+    light of each sample."""
+    X, z = [], []
+    for _ in range(tasks):
+        lights = rng.uniform(0.0, 10.0, size=(3, 2))
+        for c in range(3):
+            r, th = rng.uniform(0.8, 1.0), rng.uniform(0.0, 2 * np.pi)
+            X.append(agent_space_np(lights[c] + r * np.array([np.cos(th), np.sin(th)]), lights)[0])
+            z.append(c)
+    return np.array(X), np.array(z)
+
+
 @njit(cache=True)
 def agent_space(x, y, lights, out):
     for c in range(3):
