@@ -126,6 +126,12 @@ def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "m
             code = int(exit_code(node))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # rclpy's signal handler shuts the context down at any moment of the spin: between the
+        # executor's context check and its wait-set it raises RCLError ("the given context is not
+        # valid"). With the context gone, that is the shutdown's end, not a failure of the node.
+        if rclpy.ok():
+            raise
     finally:
         try:
             if node is not None and before_destroy is not None:
