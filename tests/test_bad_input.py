@@ -436,8 +436,13 @@ def test_every_service_survives_every_numeric_field_at_its_extremes(ros_node, st
     assert not res.success and "demonstration 'short' has 2 steps; at least 5 are needed" in res.message, res.message
     res = call_service(ros_node, seg, srv.SegmentDemonstrations.Request(bag_paths=[str(bad_bags / "garbage")]), 30)
     assert not res.success and "cannot read bag" in res.message, res.message
-    res = call_service(ros_node, rec, srv.StartRecording.Request(task_name="pick_and_place", required_objects=["ghost"]), 30)
-    assert not res.success and "task objects ['ghost'] have not been seen" in res.message and "ghost: not detected" in res.message
+    deadline = time.monotonic() + 30
+    while True:   # (on a loaded machine the recorder may not have the bridge's first joint state yet)
+        res = call_service(ros_node, rec, srv.StartRecording.Request(task_name="pick_and_place", required_objects=["ghost"]), 30)
+        if "no /joint_states received yet" not in res.message or time.monotonic() > deadline:
+            break
+        time.sleep(0.5)
+    assert not res.success and "task objects ['ghost'] have not been seen" in res.message and "ghost: not detected" in res.message, res.message
     from lfd_msgs.msg import SceneObject
 
     reset = ros_node.create_client(srv.ResetScene, "/lfd/reset_scene")
