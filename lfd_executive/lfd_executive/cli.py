@@ -77,6 +77,16 @@ class Terminated(KeyboardInterrupt):
     clean-up written for Ctrl-C (``finally`` blocks, stopping the graph's node processes) runs."""
 
 
+def _interrupted(prog: str, exc: KeyboardInterrupt) -> int:
+    """The one line and the status of an interrupted command: SIGTERM (:class:`Terminated`) ->
+    ``prog: terminated``, 143; Ctrl-C -> ``prog: interrupted``, 130."""
+    if isinstance(exc, Terminated):
+        print(f"\n{prog}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    print(f"\n{prog}: interrupted", file=sys.stderr)
+    return 130
+
+
 def _interrupt(exc_type: type[BaseException]) -> None:
     processes = sys.modules.get("lfd_executive.processes")
     if processes is not None and processes.defer_interrupt(exc_type):
@@ -108,12 +118,8 @@ def main(argv: list[str] | None = None) -> int:
             previous[signal.SIGINT] = signal.signal(signal.SIGINT, _on_sigint)
     try:
         return _main(argv)
-    except Terminated:   # SIGTERM while a subcommand is still being imported or parsed
-        print(f"\n{prog}: terminated", file=sys.stderr)
-        return 128 + signal.SIGTERM
-    except KeyboardInterrupt:   # Ctrl-C while a subcommand is still being imported or parsed
-        print(f"\n{prog}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:   # Ctrl-C / SIGTERM while a subcommand is still being imported or parsed
+        return _interrupted(prog, exc)
     finally:
         # node processes a command started and did not stop (it was interrupted, or failed while
         # its graph came up) run in sessions of their own: nothing else would ever stop them
@@ -162,12 +168,8 @@ def run_command(prog: str, run, args: argparse.Namespace) -> int:
 
     try:
         return int(run(args) or 0)
-    except Terminated:
-        print(f"\n{prog}: terminated", file=sys.stderr)
-        return 128 + signal.SIGTERM
-    except KeyboardInterrupt:
-        print(f"\n{prog}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        return _interrupted(prog, exc)
     except BrokenPipeError:
         try:   # nothing more can be written to stdout; keep Python's exit flush quiet too
             devnull = os.open(os.devnull, os.O_WRONLY)
