@@ -49,7 +49,9 @@ class LearningNode(Node):
         self.declare_parameter("seed", 0)
         self.declare_parameter("frame_threshold", 0.0)     # m; <= 0: frame_detection_node's distance_threshold
         self.declare_parameter("dmp_basis", "fourier")
-        self.declare_parameter("stage_wait_timeout", 10.0)  # s to find every stage node before a job
+        # s to find every stage node before a job: discovery between processes that have just started
+        # took over 10 s on a loaded 2-core machine (lfd demo beside a 10-chain lfd learn)
+        self.declare_parameter("stage_wait_timeout", 60.0)
         self.declare_parameter("stage_timeout", 600.0)      # s for a stage service to answer (the segment goal: no limit)
         self.declare_parameter("pictures", True)            # render the model's pictures (segmentation, FSAs)
         # the BP-AR-HMM's model settings (lfd_segmentation.config.MODEL_PARAMETERS, e.g. the MNIW

@@ -84,7 +84,7 @@ class GraphStages:
 
     where = "graph"
 
-    def __init__(self, node, callback_group=None, wait_timeout: float = 10.0, call_timeout: float = 600.0,
+    def __init__(self, node, callback_group=None, wait_timeout: float = 60.0, call_timeout: float = 600.0,
                  dmp_window: int = 4, stop: threading.Event | None = None, retry_after: float = 60.0) -> None:
         from lfd_msgs.action import Segment
         from lfd_msgs.srv import BuildFsa, DetectFrames, LearnDmp
@@ -109,11 +109,16 @@ class GraphStages:
         """Wait up to ``wait_timeout`` s for every stage node; StageError naming the missing ones."""
         from lfd_executive.stages import STAGES, stage_label
 
-        deadline = time.monotonic() + self.wait_timeout
+        start = time.monotonic()
+        deadline, told = start + self.wait_timeout, False
         while True:
             missing = [s for s, ready in self._ready.items() if not ready()]
             if not missing or time.monotonic() >= deadline or self.stop.is_set():
                 break
+            if not told and time.monotonic() - start >= min(5.0, self.wait_timeout / 2):
+                told = True   # (a node still starting on a loaded machine, or one never started: say which)
+                self.node.get_logger().warning(
+                    f"waiting up to {self.wait_timeout:g} s for {', '.join(stage_label(s) for s in missing)}")
             time.sleep(0.05)
         if missing:
             also = f" (nor the {'; '.join(stage_label(s) for s in missing[1:])})" if len(missing) > 1 else ""
