@@ -14,6 +14,7 @@ that names the field and what it must be.
   random token; the recorder's latched status topic carries only the token's SHA-256; a request
   that moves the robot during a recording (``/lfd/run_teacher``) must carry the token, so a second
   client cannot act under someone else's recording (a ROS 2 service request does not say who calls).
+  :func:`recording_owner_topic`: where the owner shows it is still there.
 """
 from __future__ import annotations
 
@@ -152,6 +153,17 @@ def new_recording_token() -> str:
 def token_digest(token: str) -> str:
     """SHA-256 (hex) of a recording token: what the recorder publishes instead of the token."""
     return hashlib.sha256(str(token).encode("utf-8")).hexdigest()
+
+
+def recording_owner_topic(token_sha256: str) -> str:
+    """The topic whose publisher stands for a recording's owner in the graph (the recorder's
+    owner watch, ``lfd_sim_bridge.recorder_node``): ``/lfd/recorder/owner_<first 16 hex digits of
+    the token's SHA-256>``. The owner holds a publisher on it while it records; a recording whose
+    owner had one and has none any more (its process died) is closed by the recorder."""
+    digest = str(token_sha256)
+    if not re.fullmatch(r"[0-9a-f]{16,64}", digest):
+        raise DataError(f"recording_owner_topic: not a token digest: {digest!r}")
+    return f"/lfd/recorder/owner_{digest[:16]}"
 
 
 def check_recording_owner(status: dict, token: str, action: str) -> None:

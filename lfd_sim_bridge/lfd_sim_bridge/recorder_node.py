@@ -53,6 +53,18 @@ on ``/lfd/recorder/status`` (std_msgs/String, JSON, latched: idle / recording / 
 ``/lfd/stop_recording`` answers success=False with the reason. A required object that is missing
 is named as not detected, last seen some time ago, or detected and rejected by the bridge
 (``/fiducials/rejected``, with its reprojection error).
+
+Orphaned recordings: a recording's owner shows it is there by holding a publisher on
+:func:`lfd_data.checks.recording_owner_topic` (``/lfd/recorder/owner_<16 hex digits of the
+token's SHA-256>``; ``lfd record`` does). Once the recorder has seen that publisher, a recording
+whose owner has had none for ``owner_timeout`` s (2; 0 = off) -- its process died or was
+SIGKILLed, and its node left the graph, which DDS notices when the node's lease runs out -- is
+closed by the recorder itself, as a stop would close it (everything sent until then is drained,
+the demonstration is built and written), marked ``lfd.interrupted`` with the reason (``lfd bag
+check`` fails it), and said in the log. Nothing recorded is lost and no token is needed, since
+nobody holds it any more. For a recording whose owner never showed itself (an older client), an
+operator calls ``/lfd/recorder/close_orphaned`` (std_srvs/Trigger): the same close, marked as
+closed by an operator; refused while the owner's publisher is in the graph (the owner stops it).
 """
 from __future__ import annotations
 
@@ -81,7 +93,8 @@ from lfd_msgs.srv import StartRecording, StopRecording
 from lfd_sim_bridge import recording as rec
 
 
-STATUS_TOPIC = "/lfd/recorder/status"   # std_msgs/String, JSON: {"state": "idle"|"recording", "demo_id", "bag_path", "token_sha256", "fault"}
+STATUS_TOPIC = "/lfd/recorder/status"   # std_msgs/String, JSON: {"state": "idle"|"recording", "demo_id", "bag_path", "token_sha256", "owner", "fault", "closing"}
+OWNER_TIMEOUT_S = 2.0   # a recording whose owner left the graph this long ago is closed (parameter owner_timeout)
 HUNG_FACTOR = 10.0   # joint states silent this many joint_state_timeouts with their publisher still there: hung
 DRAIN_IDLE_S = 3.0   # stop: give up draining when no joint state sent before the call arrived for this long
 FIDUCIAL_DRAIN_IDLE_S = 1.0   # the same for /fiducials (5-10 Hz; a robot may send none when it sees nothing)
@@ -98,6 +111,8 @@ class DemoRecorderNode(Node):
         self.max_sighting_age = float(self.declare_parameter("max_sighting_age", 0.0).value)
         # a recording whose robot sends no joint state for this long is interrupted (the driver died)
         self.joint_state_timeout = float(self.declare_parameter("joint_state_timeout", 3.0).value)
+        # a recording whose owner (its publisher on the owner topic) left the graph this long ago is closed
+        self.owner_timeout = float(self.declare_parameter("owner_timeout", OWNER_TIMEOUT_S).value)
         if not self.rate_hz > 0:
             raise DataError(f"parameter rate_hz must be positive, got {self.rate_hz}")
         if self.smoothing not in rec.SMOOTHING_METHODS:
@@ -126,6 +141,9 @@ class DemoRecorderNode(Node):
         self.create_subscription(UInt8, "/lfd/active_arm", self._on_active_arm, qos, callback_group=topics)
         self.create_service(StartRecording, "/lfd/start_recording", self._start, callback_group=services)
         self.create_service(StopRecording, "/lfd/stop_recording", self._stop, callback_group=services)
+        from std_srvs.srv import Trigger
+
+        self.create_service(Trigger, "/lfd/recorder/close_orphaned", self._close_orphaned, callback_group=services)
         # what the recorder is doing, latched: idle / recording (demo id, bag) / the fault that interrupted it
         self._status_pub = self.create_publisher(String, STATUS_TOPIC, QoSProfile(
             depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -138,8 +156,9 @@ class DemoRecorderNode(Node):
         s = self._session
         state = {"state": "idle"} if s is None else {"state": "recording", "demo_id": s["demo_id"], "bag_path": str(s["path"]),
                                                      "token_sha256": s["token_sha256"]}
-        if s is not None and s.get("fault"):
-            state["fault"] = s["fault"]
+        for key in ("owner", "fault", "closing"):   # (owner: its node(s); closing: being closed without it, why)
+            if s is not None and s.get(key):
+                state[key] = s[key]
         self._status_pub.publish(String(data=json.dumps(state)))
 
     def _fault(self, reason: str) -> None:
@@ -157,10 +176,84 @@ class DemoRecorderNode(Node):
         self.get_logger().error(f"recording {s['demo_id']!r} interrupted: {reason}; what was recorded is kept in {s['path']}")
         self._publish_status()
 
+    def _owner_nodes(self, session: dict) -> list[str]:
+        """The nodes holding a publisher on the recording's owner topic (its owner, while it lives)."""
+        return sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_publishers_info_by_topic(session["owner_topic"]))
+
+    def _watch_owner(self, s: dict) -> None:
+        """Close the recording (lock held) once its owner, seen before, has been gone for owner_timeout."""
+        if self.owner_timeout <= 0:
+            return
+        owners = self._owner_nodes(s)
+        now = time.monotonic()
+        if owners:
+            if s.get("owner") != ", ".join(owners):
+                self.get_logger().info(f"recording {s['demo_id']!r}: its owner is {', '.join(owners)}")
+                s["owner"] = ", ".join(owners)
+                self._publish_status()
+            s["owner_mono"] = now
+            return
+        if s.get("owner") and now - s["owner_mono"] >= self.owner_timeout:
+            self._close_unowned(s, f"its owner ({s['owner']}) left the graph without stopping it (its process "
+                                   f"ended); closed by the recorder after {now - s['owner_mono']:.0f} s")
+
+    def _close_unowned(self, s: dict, reason: str, done: Future | None = None) -> None:
+        """Stop the recording ``s`` (lock held) with nobody's token: drain, build and close it as
+        /lfd/stop_recording would (in a thread; the executor goes on taking the messages), marked
+        ``lfd.interrupted``; ``done`` gets the StopRecording answer."""
+        self._claim_stop(s)
+        s["closing"] = reason
+        self.get_logger().error(f"recording {s['demo_id']!r}: {reason}; closing it (marked interrupted)")
+        self._publish_status()
+
+        def work() -> None:
+            try:
+                result = self._finish_recording(s, StopRecording.Response(), interrupted=reason)
+            except BaseException as exc:  # noqa: BLE001 (logged by the executor, or here)
+                if done is None:
+                    self.get_logger().error(f"closing recording {s['demo_id']!r} failed: {exc!r}")
+                    return
+                done.set_exception(exc)
+                return
+            if done is not None:
+                done.set_result(result)
+
+        threading.Thread(target=work, name="close_recording", daemon=True).start()
+
+    async def _close_orphaned(self, request, response):
+        """/lfd/recorder/close_orphaned (std_srvs/Trigger): an operator closes a recording whose owner
+        is gone (refused while its owner's publisher is in the graph: that owner stops it)."""
+        done = Future(executor=self.executor)
+        done.add_done_callback(lambda _: None)   # its scheduling wakes the executor to resume this
+        with self._lock:
+            s = self._session
+            if s is None:
+                response.success, response.message = False, "not recording"
+                return response
+            if s.get("stop_wall_ns") is not None:
+                response.success, response.message = False, f"already stopping {s['demo_id']!r}"
+                return response
+            owners = self._owner_nodes(s)
+            if owners:
+                response.success = False
+                response.message = (f"recording {s['demo_id']!r} is not orphaned: its owner {', '.join(owners)} is in the "
+                                    f"graph (it stops the recording with its token)")
+                return response
+            why = (f"its owner ({s['owner']}) left the graph" if s.get("owner") else "its owner never showed itself on "
+                   f"{s['owner_topic']}")
+            self._close_unowned(s, f"closed by an operator (/lfd/recorder/close_orphaned): {why}", done)
+        stopped = await done
+        response.success, response.message = stopped.success, stopped.message
+        return response
+
     def _watch_robot(self) -> None:
         with self._lock:
             s = self._session
-            if s is None or s.get("fault") or s.get("stop_wall_ns") is not None or self.joint_state_timeout <= 0:
+            if s is None or s.get("fault") or s.get("stop_wall_ns") is not None:
+                return
+            self._watch_owner(s)
+            if s.get("stop_wall_ns") is not None or self.joint_state_timeout <= 0:
                 return
             # over the limit on two ticks in a row: the joint states queued for this (one-threaded)
             # process between the ticks have been taken, so a recorder that lagged is not mistaken
@@ -380,11 +473,11 @@ class DemoRecorderNode(Node):
             self._writer = writer
             self._last_bag_ns = 0
             self._last_raw_js_ns = -(2**62)
-            from lfd_data.checks import new_recording_token, token_digest
+            from lfd_data.checks import new_recording_token, recording_owner_topic, token_digest
 
             token = new_recording_token()   # the caller's alone; the status topic carries its digest
             session = {"demo_id": demo_id, "task": request.task_name, "start_ns": start_ns, "object_ids": object_ids,
-                       "token_sha256": token_digest(token),
+                       "token_sha256": token_digest(token), "owner_topic": recording_owner_topic(token_digest(token)),
                        "start_wall_ns": time.time_ns(), "started": False, "pending_arms": [], "anchor": self._latest_js_msg,
                        "last_js_mono": time.monotonic(),
                        "initial_arm": int(request.active_arm), "is_correction": bool(request.is_correction),
@@ -415,17 +508,20 @@ class DemoRecorderNode(Node):
 
         def work() -> None:
             try:
-                done.set_result(self._finish_recording(request, response))
+                done.set_result(self._stop_recording(request, response))
             except BaseException as exc:  # noqa: BLE001 (handed to the executor, which logs it)
                 done.set_exception(exc)
 
         threading.Thread(target=work, name="stop_recording", daemon=True).start()
         return await done
 
-    def _finish_recording(self, request: StopRecording.Request, response: StopRecording.Response):
-        # Everything the robot sent before this call belongs to the demonstration, also what is
-        # still queued: keep taking messages until a joint state sent after now arrives (or no
-        # joint state sent before now arrived for DRAIN_IDLE_S: the robot stopped publishing).
+    def _claim_stop(self, session: dict) -> None:
+        """From now (lock held) the recording is being stopped: what is sent later belongs to no demo."""
+        session["stop_wall_ns"] = time.time_ns()
+        session["drained"] = threading.Event()
+        session["fiducials_drained"] = threading.Event()
+
+    def _stop_recording(self, request: StopRecording.Request, response: StopRecording.Response):
         with self._lock:
             session = self._session
             if session is not None:   # only the recording's caller, who holds its token, may end it
@@ -442,13 +538,20 @@ class DemoRecorderNode(Node):
                 response.message = f"already stopping {session['demo_id']!r}; wait for that answer"
                 return response
             if session is not None:
-                session["stop_wall_ns"] = time.time_ns()
-                session["drained"] = threading.Event()
-                session["fiducials_drained"] = threading.Event()
+                self._claim_stop(session)
         response.success = False
         if session is None:
             response.message = "not recording"
             return response
+        return self._finish_recording(session, response)
+
+    def _finish_recording(self, session: dict, response: StopRecording.Response, interrupted: str = ""):
+        """Drain, build the demonstration and close the bag of a recording being stopped
+        (:meth:`_claim_stop`); ``interrupted``: why it ends without its owner (marked in the bag)."""
+        # Everything the robot sent before the stop belongs to the demonstration, also what is
+        # still queued: keep taking messages until a joint state sent after the stop arrives (or no
+        # joint state sent before it arrived for DRAIN_IDLE_S: the robot stopped publishing).
+        response.success = False
         while not session.get("fault") and not session["drained"].wait(timeout=0.2):   # (interrupted: nothing to wait for)
             with self._lock:
                 idle = time.monotonic() - session["last_js_mono"]
@@ -479,12 +582,16 @@ class DemoRecorderNode(Node):
                 is_correction=session["is_correction"], source_bag=str(session["path"]))
         except DataError as exc:
             writer.set_custom("lfd.error", str(exc))
+            if interrupted:
+                writer.set_custom(bags.INTERRUPTED_KEY, interrupted)
             writer.close()
             response.message = f"{exc}; the raw topics are kept in {session['path']}"
             self.get_logger().error(response.message)
             return response
         try:
             writer.write_demonstration(demo, timestamp_ns=max(self._last_bag_ns, end_ns))
+            if interrupted:
+                writer.set_custom(bags.INTERRUPTED_KEY, interrupted)
             writer.close()
         except (DataError, OSError) as exc:
             response.message = f"cannot finish bag {session['path']}: {exc} (run `lfd bag repair {session['path']}`)"
@@ -493,6 +600,10 @@ class DemoRecorderNode(Node):
         response.success, response.num_steps = True, demo.num_steps
         response.message = (f"recorded {demo.demo_id!r}: {demo.num_steps} steps ({demo.duration:.1f} s), "
                             f"{len(demo.arm_switches)} arm switches, into {session['path']}")
+        if interrupted:
+            response.message += f"; marked interrupted: {interrupted}"
+            self.get_logger().error(response.message)
+            return response
         t_js, _ = session["joints"].arrays()
         gap = float(np.max(np.diff(t_js))) * 1e-9 if len(t_js) > 1 else 0.0
         if gap > 1.0 / self.rate_hz:

@@ -577,3 +577,69 @@ def test_a_bag_that_cannot_be_written_stops_the_recording_at_once(ros_node, tmp_
     assert log.read_text().count("interrupted: cannot write") <= 2, log.read_text()[-3000:]
     msgs, _ = bags.scan_mcap(pathlib.Path(r.bag_path) / "full.mcap")
     assert sum(1 for m in msgs if m[0] == "/joint_states") > 10   # what fit on the disk is kept, readable
+
+
+def test_a_recording_whose_owner_left_the_graph_is_closed_marked_interrupted(ros_node, start_node, tmp_path):
+    """The recording's owner holds a publisher on its owner topic; when it goes (its process died:
+    here the publisher is destroyed, as the graph shows a dead node) the recorder closes the bag
+    itself after owner_timeout, complete with its demonstration, marked interrupted (`lfd bag
+    check` fails it), and is idle again. A recording whose owner never showed itself is closed by
+    an operator with /lfd/recorder/close_orphaned, which is refused while an owner is in the graph."""
+    import json
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from lfd_data.checks import recording_owner_topic, token_digest
+    from lfd_msgs.srv import StartRecording, StopRecording
+
+    from lfd_sim_bridge import bag_cli
+
+    rec = start_node("lfd_sim_bridge", "demo_recorder_node", parameters={"bag_dir": str(tmp_path), "owner_timeout": 1.0})
+    rec.wait_for(ros_node, services=["/lfd/start_recording", "/lfd/recorder/close_orphaned"])
+    status = []
+    ros_node.create_subscription(String, "/lfd/recorder/status", lambda m: status.append(json.loads(m.data)),
+                                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    start = ros_node.create_client(StartRecording, "/lfd/start_recording")
+    stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
+    close = ros_node.create_client(Trigger, "/lfd/recorder/close_orphaned")
+    _ready(ros_node, start, stop, close)
+    me = f"/{ros_node.get_name()}"
+    robot = FakeRobot(ros_node)
+    try:
+        spin_until(ros_node, None, 0.5)
+        r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place", demo_id="orphan"), 10)
+        assert r.success, r.message
+        owner = ros_node.create_publisher(String, recording_owner_topic(token_digest(r.recording_token)),
+                                          QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        assert spin_until(ros_node, lambda: status and status[-1].get("owner") == me, 15), status[-1:]
+        res = call_service(ros_node, close, Trigger.Request(), 10)   # the owner is there: not an orphan
+        assert not res.success and f"'orphan' is not orphaned: its owner {me} is in the graph" in res.message, res.message
+        spin_until(ros_node, None, 1.0)
+        assert status[-1].get("state") == "recording" and "closing" not in status[-1]
+        ros_node.destroy_publisher(owner)          # the owner dies
+        assert spin_until(ros_node, lambda: status and status[-1] == {"state": "idle"}, 30), status[-3:]
+        assert any(f"its owner ({me}) left the graph" in x.get("closing", "") for x in status), status
+        res = call_service(ros_node, stop, StopRecording.Request(recording_token=r.recording_token), 10)
+        assert not res.success and res.message == "not recording", res.message   # (closed already)
+
+        # an owner that never showed itself: only an operator closes it
+        r2 = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place", demo_id="silent_owner"), 10)
+        assert r2.success, r2.message
+        spin_until(ros_node, None, 2.0)
+        assert status[-1].get("state") == "recording" and "owner" not in status[-1]   # (not closed by itself)
+        res = call_service(ros_node, close, Trigger.Request(), 30)
+        assert res.success and "marked interrupted: closed by an operator" in res.message, res.message
+        assert spin_until(ros_node, lambda: status[-1] == {"state": "idle"}, 10)
+    finally:
+        robot.stop()
+    for bag, why in ((r.bag_path, f"its owner ({me}) left the graph without stopping it"),
+                     (r2.bag_path, "closed by an operator (/lfd/recorder/close_orphaned): its owner never showed itself")):
+        custom = bags.bag_custom_data(bag)
+        assert custom[bags.STATE_KEY] == bags.STATE_COMPLETE and custom[bags.INTERRUPTED_KEY].startswith(why), custom
+        d = bags.read_demonstration(bag)       # complete: no `lfd bag repair` needed
+        n_js = sum(1 for m in bags.iter_messages(bag) if m[0] == "/joint_states")
+        assert d.num_steps >= 10 and n_js > 50, (d.num_steps, n_js)   # what was recorded is kept
+        assert bag_cli.check([pathlib.Path(bag)]) == 1
+    assert rec.alive()
