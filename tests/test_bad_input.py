@@ -634,10 +634,11 @@ def test_sigterm_stops_lfd_demo_and_every_node_it_started(tmp_path, when):
 
 @pytest.mark.integration
 def test_sigterm_during_lfd_record_stops_its_nodes_and_keeps_the_bag(tmp_path):
-    """`kill PID` while `lfd record` records: its sim bridge and recorder (started in sessions of
-    their own, in lfd's working folder) are stopped, one line 'lfd record: terminated', status
-    143, and the bag recorded so far is on disk: `lfd bag check` says it was not closed, `lfd bag
-    repair` recovers it."""
+    """`kill PID` while `lfd record` records: it stops the robot and its recording (with its token)
+    on the way out, so the bag recorded so far is complete (no `lfd bag repair`), with its
+    demonstration, and marked interrupted (`lfd bag check` fails it); its sim bridge and recorder
+    (started in sessions of their own, in lfd's working folder) are stopped, one line 'lfd record:
+    terminated' last, status 143."""
     cfg = tmp_path / "configs.yaml"
     cfg.write_text("scene: pick_and_place\nconfigurations:\n"
                    "  - red_block: {position: [0.58, 0.27]}\n    green_block: {position: [0.68, 0.00]}\n")
@@ -670,9 +671,13 @@ def test_sigterm_during_lfd_record_stops_its_nodes_and_keeps_the_bag(tmp_path):
 
     from lfd_sim_bridge import bag_cli
 
-    assert bag_cli.check([out / "pp_01"]) == 1   # (not closed)
-    assert bag_cli.repair(out / "pp_01") == 0
-    assert sum(1 for m in bags.iter_messages(out / "pp_01") if m[0] == "/joint_states") > 10   # what was recorded is kept
+    custom = bags.bag_custom_data(out / "pp_01")
+    assert custom[bags.STATE_KEY] == bags.STATE_COMPLETE, custom   # closed by the recorder: nothing to repair
+    assert custom[bags.INTERRUPTED_KEY] == "lfd record was terminated during the teacher's run; the demonstration ends there"
+    assert "pp_01: recorded 'pp_01'" in err and "marked interrupted" in err, err
+    assert bag_cli.check([out / "pp_01"]) == 1   # (interrupted)
+    d = bags.read_demonstration(out / "pp_01")
+    assert d.num_steps >= 10 and sum(1 for m in bags.iter_messages(out / "pp_01") if m[0] == "/joint_states") > 10   # kept
 
 
 def test_a_signal_that_lands_while_a_node_process_starts_waits_until_it_can_be_stopped(tmp_path, monkeypatch):

@@ -409,6 +409,26 @@ def bag_custom_data(path: str | os.PathLike) -> dict[str, str]:
     return {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
 
 
+def mark_interrupted(path: str | os.PathLike, reason: str) -> None:
+    """Mark a closed bag ``lfd.interrupted`` (``reason``: why its demonstration ends early, e.g.
+    its recording command was stopped during the teacher's run); ``lfd bag check`` then fails it.
+    Only ``custom_data`` of metadata.yaml changes (written atomically); an earlier reason is kept
+    in front. Refused for a bag still being recorded (its writer rewrites metadata.yaml)."""
+    p = pathlib.Path(path) / "metadata.yaml"
+    try:
+        data = yaml.safe_load(p.read_text())
+        info = data["rosbag2_bagfile_information"]
+    except (OSError, KeyError, TypeError, yaml.YAMLError) as exc:
+        raise DataError(f"cannot read {p}: {exc}") from exc
+    custom = {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
+    if custom.get(STATE_KEY) == STATE_RECORDING:
+        raise DataError(f"bag {path} is still being recorded (lfd.state: recording); not marking it")
+    earlier = custom.get(INTERRUPTED_KEY)
+    custom[INTERRUPTED_KEY] = f"{earlier}; {reason}" if earlier and reason not in earlier else (earlier or str(reason))
+    info["custom_data"] = custom
+    _write_yaml_atomically(p, data)
+
+
 def _mcap_files(path: pathlib.Path) -> list[pathlib.Path]:
     files = sorted(path.glob("*.mcap"))
     if not files:

@@ -23,6 +23,13 @@ state (no reset; the teacher's ``from_current_state``; ``is_correction`` set): a
 correction (thesis Ch. 5.3.3).
 By default the graph runs in a private ROS domain (random id, localhost only) so that it never
 talks to another running robot graph; ``--domain-id`` picks one.
+
+While it records, the command holds a publisher on the recording's owner topic
+(:func:`lfd_data.checks.recording_owner_topic`): if its process dies (even by SIGKILL), the
+recorder sees its node leave the graph and closes the bag itself, marked interrupted. Interrupted
+(Ctrl-C, SIGTERM) during a recording, it stops the robot and its recording with its token on the way
+out (:func:`_stop_on_interrupt`), so the bag is complete; one cut short during the teacher's run
+is marked ``lfd.interrupted`` (``lfd bag check`` fails it; its demonstration is all there is).
 """
 from __future__ import annotations
 
@@ -133,9 +140,11 @@ class RecordingFault(RuntimeError):
     """A node of the graph died, or the recorder interrupted the recording (``watch`` said why)."""
 
 
-def _call(node, client, request, timeout: float, watch=None):
+def _call(node, client, request, timeout: float, watch=None, pending: dict | None = None, key: str = ""):
     """Call a service; ``watch()`` (a reason or None), checked while waiting, ends the wait at once
-    with :class:`RecordingFault` (a dead node is not waited for until a service time-out)."""
+    with :class:`RecordingFault` (a dead node is not waited for until a service time-out).
+    ``pending[key]``: the request's future while it is waiting (for a clean-up that is interrupted
+    meanwhile: the answer may still come)."""
     import rclpy
 
     def check() -> None:
@@ -156,13 +165,71 @@ def _call(node, client, request, timeout: float, watch=None):
             rclpy.spin_once(node, timeout_sec=0.05)
         _READY.add(id(client))
     fut = client.call_async(request)
+    if pending is not None:
+        pending[key] = fut
     end = time.monotonic() + timeout
     while not fut.done():
         rclpy.spin_once(node, timeout_sec=0.1)
         check()
         if time.monotonic() > end:
             raise RuntimeError(f"service {client.srv_name} did not answer within {timeout:.0f} s")
+    if pending is not None:
+        pending.pop(key, None)
     return fut.result()
+
+
+def _wait_future(node, fut, timeout: float):
+    """The result of a request already sent, waited for at most ``timeout`` s (None: no answer)."""
+    import rclpy
+
+    end = time.monotonic() + timeout
+    while not fut.done() and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    return fut.result() if fut.done() else None
+
+
+def _stop_on_interrupt(node, held: dict, halt, stop_rec, how: str, watch=None) -> str:
+    """Ctrl-C / SIGTERM (``how``: 'interrupted' / 'terminated') while this command records: stop
+    the robot and the recording with its token, so the bag is complete (no `lfd bag repair`);
+    one cut short during the teacher's run is marked ``lfd.interrupted``. ``held``: the token and
+    bag path of the recording it holds, the start or stop request still in flight, whether the
+    teacher runs. Returns what became of the bag (one line; empty when nothing was recording)."""
+    from lfd_data import DataError, bags
+    from lfd_msgs.srv import StopRecording
+    from std_srvs.srv import Trigger
+
+    start = held.get("start")
+    if start is not None and not held.get("token"):   # the start was asked: its answer may still come
+        r = _wait_future(node, start, 10.0)
+        if r is None:
+            return ("the start of a recording had not been answered; if the recorder started it, it closes it "
+                    "once this command has left the graph")
+        if r.success:
+            held.update(token=r.recording_token, bag=r.bag_path, demo_id=held.get("demo_id"))
+    token = held.get("token")
+    if not token:
+        return ""
+    demo_id, during = held.get("demo_id", "?"), held.get("teacher", False)
+    try:
+        if during:
+            _call(node, halt, Trigger.Request(), 10, watch)   # the teacher stops where it is
+        stop = held.get("stop")
+        s = _wait_future(node, stop, 60.0) if stop is not None else \
+            _call(node, stop_rec, StopRecording.Request(recording_token=token), 60, watch)
+    except (RuntimeError, DataError) as exc:
+        return f"{demo_id}: could not stop its recording ({exc}); the recorder closes it once this command has left the graph"
+    if s is None:
+        return f"{demo_id}: the recorder did not answer the stop; it closes the recording once this command has left the graph"
+    if not s.success:
+        return f"{demo_id}: {s.message}"
+    if not during:
+        return f"{demo_id}: the teacher had finished; the bag is complete: {s.message}"
+    reason = f"lfd record was {how} during the teacher's run; the demonstration ends there"
+    try:
+        bags.mark_interrupted(s.bag_path, reason)
+    except DataError as exc:
+        return f"{demo_id}: stopped ({s.message}), but not marked interrupted: {exc}"
+    return f"{demo_id}: {s.message}; marked interrupted ({reason})"
 
 
 def _stop_after_fault(node, names, procs, halt, stop_rec, token: str) -> str:
@@ -296,7 +363,11 @@ def run(args: argparse.Namespace) -> int:
         start("demo_recorder_node", {"bag_dir": str(args.out.resolve()), "required_objects": required,
                                      "raw_joint_state_hz": repr(float(args.raw_joint_state_hz)),
                                      "max_sighting_age": "0.5"})   # sightings from before the reset do not count
-    rclpy.init(domain_id=domain)
+    from rclpy.signals import SignalHandlerOptions
+
+    # lfd's own handlers turn Ctrl-C / SIGTERM into KeyboardInterrupt; rclpy's would also shut the
+    # context down, and this command still needs it then to stop its recording (_stop_on_interrupt)
+    rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("lfd_record")
     from rclpy.qos import DurabilityPolicy, QoSProfile
 
@@ -324,6 +395,14 @@ def run(args: argparse.Namespace) -> int:
         return None
 
     code = 0
+    held: dict = {}   # the recording this command holds (see _stop_on_interrupt)
+    owner_pub: list = []   # its publisher on the recording's owner topic, while it records
+
+    def release() -> None:
+        while owner_pub:
+            node.destroy_publisher(owner_pub.pop())
+        held.clear()
+
     try:
         reset = node.create_client(ResetScene, "/lfd/reset_scene")
         teach = node.create_client(RunTeacher, "/lfd/run_teacher")
@@ -356,7 +435,8 @@ def run(args: argparse.Namespace) -> int:
             deadline = time.monotonic() + OBJECT_WAIT_S
             waited = False
             while True:
-                r = _call(node, start_rec, req, 30, watch)
+                held["demo_id"] = demo_id
+                r = _call(node, start_rec, req, 30, watch, pending=held, key="start")
                 if r.success or "have not been seen" not in r.message and "no /joint_states" not in r.message:
                     break
                 if time.monotonic() > deadline:
@@ -365,9 +445,17 @@ def run(args: argparse.Namespace) -> int:
                 time.sleep(0.5)
             if not r.success:
                 raise RuntimeError(f"{demo_id}: {r.message}" + (f" (waited {OBJECT_WAIT_S:.0f} s)" if waited else ""))
+            held.update(token=r.recording_token, bag=r.bag_path)
+            from lfd_data.checks import recording_owner_topic, token_digest
+
+            # this command's node holds the recording while it lives (the recorder watches it)
+            owner_pub.append(node.create_publisher(String, recording_owner_topic(token_digest(r.recording_token)),
+                                                   QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)))
+            owner_pub[0].publish(String(data=json.dumps({"owner": "lfd record", "pid": os.getpid(), "demo_id": demo_id})))
             seed = args.seed + args.index_start - 1 + i
             teacher_phases.clear()
             recording[:] = [demo_id]
+            held["teacher"] = True
             try:
                 t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed,
                                                           seed=seed, from_current_state=bool(args.correction or args.correction_after),
@@ -375,8 +463,11 @@ def run(args: argparse.Namespace) -> int:
                           args.timeout, watch)
             except RecordingFault as fault:   # stop the robot, keep what was recorded, say what happened
                 raise RuntimeError(f"{demo_id}: {fault}; {_stop_after_fault(node, names, procs, halt, stop_rec, r.recording_token)}") from None
+            held["teacher"] = False
             recording.clear()
-            s = _call(node, stop_rec, StopRecording.Request(recording_token=r.recording_token), 120, watch)
+            s = _call(node, stop_rec, StopRecording.Request(recording_token=r.recording_token), 120, watch,
+                      pending=held, key="stop")
+            release()
             if not t.success:
                 raise RuntimeError(f"{demo_id}: teacher failed: {t.message} (the partial bag is kept: {s.bag_path})")
             if not s.success:
@@ -390,8 +481,14 @@ def run(args: argparse.Namespace) -> int:
     except (RuntimeError, DataError) as exc:
         print(f"lfd record: {exc}  (node logs in {logs})", file=sys.stderr)
         code = 1
-    except KeyboardInterrupt:   # Ctrl-C or SIGTERM (lfd_executive.cli.Terminated): the nodes are stopped below,
-        raise                   # then lfd's run_command says 'interrupted' / 'terminated' (status 130 / 143)
+    except KeyboardInterrupt as exc:   # Ctrl-C or SIGTERM (lfd_executive.cli.Terminated): the recording is
+        # stopped first (its bag complete), the nodes below, then lfd's run_command says 'interrupted' /
+        # 'terminated' (status 130 / 143)
+        how = "terminated" if type(exc).__name__ == "Terminated" else "interrupted"
+        said = _stop_on_interrupt(node, held, halt, stop_rec, how, watch) if held else ""
+        if said:
+            print(f"lfd record: {said}", file=sys.stderr, flush=True)
+        raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
