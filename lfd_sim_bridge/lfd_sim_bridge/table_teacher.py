@@ -349,6 +349,33 @@ def _hole(ctx) -> np.ndarray:
     return pose_compose(top, np.concatenate([ta.HOLE_IN_TOP, [0, 0, 0, 1.0]]))[:3]
 
 
+def _carry_in_steps(ctx, arm, tool, above, lift: float, failed: TeacherError) -> Iterator[ArmMotion]:
+    """The carry over the hole when its one blended sweep passes out of reach (5-7 mm, for a
+    leg picked up with the wrist turned far or the arm extended): lift straight up (lower, and
+    back towards the shoulder, if that is out of reach), swing over the hole as :meth:`_Ctx.transfer`
+    does (straight, over a via point, else in joint space), then down to the pose above the hole.
+    Only planned when the sweep fails, so the other demonstrations draw the same random numbers."""
+    sh = np.array([0.0, SHOULDER_Y if arm == 0 else -SHOULDER_Y])
+    towards_shoulder = (sh - tool[:2]) / np.linalg.norm(sh - tool[:2])
+    for dz, back in ((lift, 0.0), (lift, 0.05), (0.10, 0.05), (0.06, 0.08)):
+        up = _with_z(tool, dz)
+        up[:2] += back * towards_shoulder
+        pl = ctx.planner(arm)
+        pl.move(up, "lift_leg", mean_speed=0.15, min_time=1.0, blend=(0.1, 0.25))
+        try:
+            first = ctx.motion(arm, pl, "lifting the leg")
+            break
+        except TeacherError:
+            continue
+    else:
+        raise failed
+    yield first
+    yield ctx.transfer(arm, _with_z(above, 0.10), "lift_leg", mean_speed=0.22, min_time=1.6)
+    pl = ctx.planner(arm)
+    pl.move(above, "insert", mean_speed=0.10, min_time=1.0)
+    yield ctx.motion(arm, pl, "lowering the leg over the hole")
+
+
 def _insert(ctx, arm) -> Iterator[ArmMotion]:
     rng, sim = ctx.rng, ctx.sim
     screw = sim.table_assembly.screw
@@ -358,10 +385,16 @@ def _insert(ctx, arm) -> Iterator[ArmMotion]:
     est = hole + np.concatenate([rng.normal(0, 0.003, 2), [0]])     # where the teacher sees the hole
     above = _upright_tool_pose(ctx, arm, est + [0, 0, rng.uniform(0.03, 0.05)], leg, tool)
     pl = ctx.planner(arm)
-    pl.move(_with_z(tool, rng.uniform(0.15, 0.19)), "lift_leg", mean_speed=0.15, min_time=1.0, blend=(0.1, 0.25))
+    lift = rng.uniform(0.15, 0.19)
+    pl.move(_with_z(tool, lift), "lift_leg", mean_speed=0.15, min_time=1.0, blend=(0.1, 0.25))
     pl.move(_with_z(above, 0.10), "lift_leg", mean_speed=0.22, min_time=1.6, blend=(0.05, 0.15), bow=0.05)
     pl.move(above, "insert", mean_speed=0.10, min_time=1.0)
-    yield ctx.motion(arm, pl, "carrying the leg over the hole")
+    try:
+        carry = ctx.motion(arm, pl, "carrying the leg over the hole")
+    except TeacherError as exc:     # the one sweep passes a few mm out of reach: in three moves
+        yield from _carry_in_steps(ctx, arm, tool, above, lift, exc)
+    else:
+        yield carry
     # touch down at the estimate, pressing lightly (tip 1 mm into the board's surface)
     tool = ctx.tool(arm)
     leg = ctx.poses()[ta.LEG_ID]

@@ -143,3 +143,26 @@ def test_a_closer_end_just_beyond_a_top_down_reach_is_grasped_with_the_hand_lean
         assert sim.held_object(0) == ta.LEG_ID, sim.last_grasp_miss
         x = quat_to_matrix(sim.ee_pose(0)[3:])[:, 0]
         assert 5.0 < np.degrees(np.arccos(-x[2])) < 35.0          # leaning, not top-down
+
+
+def test_a_carry_whose_sweep_passes_out_of_reach_is_made_in_steps_and_the_screw_goes_in(monkeypatch):
+    """benchmarks/table_assembly.py --seed 0 --per-group 20: 4 of 60 teacher runs (difficult angle
+    14, 17, 19, far away 17) failed 'carrying the leg over the hole is out of the left arm's reach'
+    (5-7 mm off, the wrist turned far or the arm extended). The carry is then lifted, swung over
+    and lowered in three moves, and the screw slides into the hole (all 4 then succeed, 37-48 s sim;
+    difficult angle 14 passes this test too, left out for the suite's time)."""
+    cfg = {"tabletop": {"position": [0.6472, -0.026], "yaw_deg": 0.24},       # far away 17
+           "leg": {"position": [0.8307, 0.2698, 0.7701], "quaternion": [0.6021, 0.3708, 0.3708, 0.6021]}}
+    seed = 17
+    import lfd_sim_bridge.table_teacher as tt
+
+    used = []
+    real = tt._carry_in_steps
+    monkeypatch.setattr(tt, "_carry_in_steps", lambda *a: used.append(1) or real(*a))
+    with Pr2Sim(SCENE.with_object_poses(cfg), seed=seed) as sim:
+        for m in table_assembly_motions(sim, seed, speed=SPEED):
+            if m.steps[0][0] == "screw":
+                break
+            sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper)
+        assert used, "the one-sweep carry was within reach: this configuration no longer tests the fallback"
+        assert sim.table_assembly.screw.state.engaged
