@@ -43,7 +43,12 @@ Orientation is handled in the rotation-vector chart at the goal, ``e(t) = 2 log(
 (continuous for a sign-continuous sequence): smoothed and interpolated there, mapped back to
 quaternions, and the angular velocity is the central finite difference
 ``2 log(q_{k+1} * conj(q_{k-1})) / (2 h)``. The initial velocity of the dense trajectory is kept
-as ``demo_start_velocity``: the start state that reproduces the exemplar. After the demonstration's
+as ``demo_start_velocity`` (linear, angular) and ``demo_start_gripper_velocity`` (the gripper
+opening's rate, m/s): the start state that reproduces the exemplar. The gripper is one of the
+transformation systems like any position dimension (eq. 4.1), so an exemplar cut while the gripper
+still closes (a carry that begins as the grasp's last sample is taken) and planned with the gripper
+at rest differs from it by the same damped transient: the planned opening first rises by about
+``0.37 v0 tau / sqrt(K)`` over the exemplar's, i.e. the gripper opens. After the demonstration's
 end the exemplar is continued at rest at its goal for another ``T / 2`` (the phase decays from
 5% to about 1%), so the forcing term is fitted, not extrapolated, while the system settles.
 
@@ -295,7 +300,7 @@ class CartesianDmp:
     def __init__(self, basis: str, num_bases: int, k_gain: float, d_gain: float, alpha: float, tau: float,
                  weights: np.ndarray, start_pose: np.ndarray, goal_pose: np.ndarray, start_gripper: float,
                  goal_gripper: float, demo_duration: float, demo_start_velocity=None, twist_axis=None,
-                 twist_angle: float = 0.0) -> None:
+                 twist_angle: float = 0.0, demo_start_gripper_velocity: float = 0.0) -> None:
         if basis not in BASES:
             raise DataError(f"unknown basis {basis!r} (expected one of {BASES})")
         self.basis = basis
@@ -307,9 +312,11 @@ class CartesianDmp:
         self.start_gripper, self.goal_gripper = float(start_gripper), float(goal_gripper)
         self.demo_duration = float(demo_duration)
         # The demonstration's initial velocity (linear, angular) as the fit estimated it from the
-        # smoothed data: the start state that reproduces the exemplar. Not part of DmpParameters.
+        # smoothed data, and the gripper opening's (m/s): the start state that reproduces the exemplar
+        # (DmpParameters.demo_start_velocity, .demo_start_gripper_velocity).
         self.demo_start_velocity = np.zeros(6) if demo_start_velocity is None else \
             np.asarray(demo_start_velocity, float).reshape(6)
+        self.demo_start_gripper_velocity = float(demo_start_gripper_velocity or 0.0)
         # The twist chart (module docstring): None for the goal chart; else the unit twist axis in
         # the start's body frame and the demonstrated twist angle phi_T (rad, may exceed pi).
         self.twist_axis = None
@@ -324,7 +331,8 @@ class CartesianDmp:
             if not (math.isfinite(v) and v > 0):
                 raise DataError(f"DMP parameter {name} must be positive, got {v}")
         if not (np.all(np.isfinite(self.weights)) and np.all(np.isfinite(self.start_pose))
-                and np.all(np.isfinite(self.goal_pose))):
+                and np.all(np.isfinite(self.goal_pose)) and np.all(np.isfinite(self.demo_start_velocity))
+                and math.isfinite(self.demo_start_gripper_velocity)):
             raise DataError("DMP parameters contain NaN or inf")
 
     # -- learning -------------------------------------------------------------------------------
@@ -428,7 +436,8 @@ class CartesianDmp:
         goal_pose = np.concatenate([poses[-1, :3], goal_q])
         return cls(basis, num_bases, k_gain, d_gain, alpha, tau, weights.T, start_pose, goal_pose,
                    float(grippers[0]), float(grippers[-1]), duration, np.concatenate([vel[0, :3], omega[0]]),
-                   twist_axis=twist_axis, twist_angle=float(raw[-1, 3:6] @ twist_axis) if twist_axis is not None else 0.0)
+                   twist_axis=twist_axis, twist_angle=float(raw[-1, 3:6] @ twist_axis) if twist_axis is not None else 0.0,
+                   demo_start_gripper_velocity=float(vel[0, 6]))
 
     # -- forcing term -----------------------------------------------------------------------------
     def forcing(self, s: np.ndarray) -> np.ndarray:
@@ -445,10 +454,12 @@ class CartesianDmp:
     def plan(self, start_pose, start_gripper, goal_pose, goal_gripper, start_velocity=None, tau: float | None = None,
              dt: float = 0.1, goal_threshold: float = 0.01, max_time: float | None = None, t0: float = 0.0,
              goal_angle_threshold: float = DEFAULT_ANGLE_THRESHOLD,
-             goal_gripper_threshold: float = DEFAULT_GRIPPER_THRESHOLD) -> DmpPlanResult:
+             goal_gripper_threshold: float = DEFAULT_GRIPPER_THRESHOLD,
+             start_gripper_velocity: float = 0.0) -> DmpPlanResult:
         """Plan from the start state to the goal (thesis Ch. 4.4.4): timed points every ``dt`` seconds.
 
-        ``start_velocity`` (6,): linear and angular (torso frame) velocity, default zero.
+        ``start_velocity`` (6,): linear and angular (torso frame) velocity, default zero;
+        ``start_gripper_velocity``: the gripper opening's rate (m/s, negative while closing), default zero.
         ``tau``: temporal scaling (default the learned one; larger is slower). ``t0``: time already
         elapsed in the movement (the phase starts at ``s(t0)``). Planning continues until the
         nominal duration has passed and the position is within ``goal_threshold`` (m), the
@@ -460,9 +471,10 @@ class CartesianDmp:
         g = _check_pose(goal_pose, "goal pose")
         y0, gy = float(start_gripper), float(goal_gripper)
         v0 = np.zeros(6) if start_velocity is None else np.asarray(start_velocity, float).reshape(-1)
+        yv0 = 0.0 if start_gripper_velocity is None else float(start_gripper_velocity)
         tau = self.tau if tau is None or tau <= 0 else float(tau)
         max_time = 3.0 * tau if max_time is None or max_time <= 0 else float(max_time)
-        for what, val in (("start gripper", y0), ("goal gripper", gy), ("tau", tau), ("dt", dt), ("t0", t0),
+        for what, val in (("start gripper", y0), ("start gripper velocity", yv0), ("goal gripper", gy), ("tau", tau), ("dt", dt), ("t0", t0),
                           ("goal threshold", goal_threshold), ("max time", max_time),
                           ("goal angle threshold", goal_angle_threshold), ("goal gripper threshold", goal_gripper_threshold)):
             if not math.isfinite(float(val)):
@@ -487,12 +499,12 @@ class CartesianDmp:
 
         check_from = int(math.ceil(max(0.0, tau * self.nominal_duration_factor - t0) / dt - 1e-9))
         if self.twist_axis is not None:
-            return self._plan_twist(x0, v0, y0, g, gy, tau, dt, h, n_sub, n_out, check_from, t0, goal_threshold,
+            return self._plan_twist(x0, v0, y0, yv0, g, gy, tau, dt, h, n_sub, n_out, check_from, t0, goal_threshold,
                                     goal_angle_threshold, goal_gripper_threshold)
         # The quaternion goal's sign: the one nearest the start (shortest rotation).
         gq = g[3:] if np.dot(g[3:], x0[3:]) >= 0 else -g[3:]
         out, n, at_goal = _integrate(
-            x0[:3].copy(), v0[:3] * tau, x0[3:].copy(), v0[3:] * tau, y0, g[:3].copy(), gq.copy(), gy,
+            x0[:3].copy(), v0[:3] * tau, x0[3:].copy(), v0[3:] * tau, y0, yv0 * tau, g[:3].copy(), gq.copy(), gy,
             np.ascontiguousarray(self.weights), BASES.index(self.basis), self.alpha, float(t0),
             self.k_gain, self.d_gain, tau, h, n_sub, n_out, check_from,
             float(goal_threshold), float(goal_angle_threshold), float(goal_gripper_threshold))
@@ -519,7 +531,7 @@ class CartesianDmp:
         phi += 2.0 * math.pi * round((self.twist_angle - phi) / (2.0 * math.pi))
         return _swing(r, a, np.array([phi]))[0] + phi * a
 
-    def _plan_twist(self, x0, v0, y0, g, gy, tau, dt, h, n_sub, n_out, check_from, t0, thr_x, thr_a, thr_y):
+    def _plan_twist(self, x0, v0, y0, yv0, g, gy, tau, dt, h, n_sub, n_out, check_from, t0, thr_x, thr_a, thr_y):
         """plan() in the twist chart: eqs. 4.1-4.3 on (position, chart coordinate, gripper), then back to quaternions."""
         a = self.twist_axis
         c_goal = self.goal_twist_chart(x0[3:], g[3:])
@@ -528,6 +540,7 @@ class CartesianDmp:
         vel0 = np.zeros(7)
         vel0[:3] = v0[:3] * tau
         vel0[3:6] = quat_rotate(quat_conjugate(x0[3:]), v0[3:]) * tau   # body rate = dc/dt at c = 0
+        vel0[6] = yv0 * tau
         out, n, at_goal = _integrate_linear(state0, vel0, goal, np.ascontiguousarray(self.weights),
                                             BASES.index(self.basis), self.alpha, float(t0), self.k_gain, self.d_gain,
                                             tau, h, n_sub, n_out, check_from, float(thr_x), float(thr_a), float(thr_y))
@@ -560,7 +573,8 @@ class CartesianDmp:
                 "weights": self.weights.tolist(), "start_pose": self.start_pose.tolist(),
                 "goal_pose": self.goal_pose.tolist(), "start_gripper": self.start_gripper,
                 "goal_gripper": self.goal_gripper, "demo_duration": self.demo_duration,
-                "demo_start_velocity": self.demo_start_velocity.tolist()}
+                "demo_start_velocity": self.demo_start_velocity.tolist(),
+                "demo_start_gripper_velocity": self.demo_start_gripper_velocity}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "CartesianDmp":
@@ -579,7 +593,8 @@ class CartesianDmp:
                        np.asarray(d["goal_pose"], float), d["start_gripper"], d["goal_gripper"], d["demo_duration"],
                        d.get("demo_start_velocity"),
                        twist_axis=d["twist_axis"] if chart == "twist" else None,
-                       twist_angle=float(d["twist_angle"]) if chart == "twist" else 0.0)
+                       twist_angle=float(d["twist_angle"]) if chart == "twist" else 0.0,
+                       demo_start_gripper_velocity=float(d.get("demo_start_gripper_velocity") or 0.0))
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, DataError):
                 raise
@@ -639,12 +654,11 @@ def _forcing_at(weights, basis_code, s, f):
 
 
 @njit(cache=True)
-def _integrate(x, v, q, eta, y, goal_x, goal_q, goal_y, weights, basis_code, alpha, t0, K, D, tau, h, n_sub, n_out,
+def _integrate(x, v, q, eta, y, yv, goal_x, goal_q, goal_y, weights, basis_code, alpha, t0, K, D, tau, h, n_sub, n_out,
                check_from, thr_x, thr_a, thr_y):
     """Semi-implicit Euler integration of eqs. 4.1-4.3 (and the quaternion system); see the module docstring."""
     out = np.zeros((n_out + 1, 15))
     f = np.zeros(weights.shape[0])
-    yv = 0.0
     x0 = x.copy()
     y0 = y
     qc = np.array([-q[0], -q[1], -q[2], q[3]])

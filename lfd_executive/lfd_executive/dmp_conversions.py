@@ -14,7 +14,8 @@ from lfd_executive.dmp import FORCING_DIMENSIONS, CartesianDmp, DmpPlanResult
 
 
 def dmp_to_msg(dmp: CartesianDmp) -> DmpParameters:
-    """CartesianDmp -> DmpParameters (a multi-turn DMP with its twist chart: axis and total angle)."""
+    """CartesianDmp -> DmpParameters (a multi-turn DMP with its twist chart: axis and total angle; the exemplar's
+    start velocity, gripper included)."""
     twist = dmp.twist_axis is not None
     return DmpParameters(basis=dmp.basis, num_bases=int(dmp.num_bases), k_gain=float(dmp.k_gain), d_gain=float(dmp.d_gain),
                          alpha=float(dmp.alpha), tau=float(dmp.tau), forcing_dimensions=FORCING_DIMENSIONS,
@@ -22,6 +23,7 @@ def dmp_to_msg(dmp: CartesianDmp) -> DmpParameters:
                          goal_pose=pose_to_msg(dmp.goal_pose), start_gripper=float(dmp.start_gripper),
                          goal_gripper=float(dmp.goal_gripper), demo_duration=float(dmp.demo_duration),
                          demo_start_velocity=Twist(linear=_vec(dmp.demo_start_velocity[:3]), angular=_vec(dmp.demo_start_velocity[3:])),
+                         demo_start_gripper_velocity=float(dmp.demo_start_gripper_velocity),
                          orientation_chart="twist" if twist else "goal",
                          twist_axis=_vec(dmp.twist_axis if twist else np.zeros(3)),
                          twist_angle=float(dmp.twist_angle) if twist else 0.0)
@@ -42,7 +44,8 @@ def dmp_from_msg(m) -> CartesianDmp:
                         pose_from_msg(m.start_pose), pose_from_msg(m.goal_pose), m.start_gripper, m.goal_gripper,
                         m.demo_duration, [v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z],
                         twist_axis=[m.twist_axis.x, m.twist_axis.y, m.twist_axis.z] if twist else None,
-                        twist_angle=float(m.twist_angle) if twist else 0.0)
+                        twist_angle=float(m.twist_angle) if twist else 0.0,
+                        demo_start_gripper_velocity=float(m.demo_start_gripper_velocity))
 
 
 def _vec(v) -> Vector3:

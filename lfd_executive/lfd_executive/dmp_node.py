@@ -4,7 +4,7 @@ Services
     ``/lfd/learn_dmp`` (lfd_msgs/srv/LearnDmp): a demonstrated trajectory (times, poses, grippers)
     in, the DMP parameters (lfd_msgs/msg/DmpParameters) and tau out.
     ``/lfd/plan_dmp`` (lfd_msgs/srv/PlanDmp): DMP parameters, start state (pose, twist,
-    gripper), t0, goal (pose, gripper), goal threshold, tau, dt and a time limit in; the plan
+    gripper opening and its rate), t0, goal (pose, gripper), goal threshold, tau, dt and a time limit in; the plan
     (lfd_msgs/msg/DmpPlan) and whether it reached the goal out.
 Topics (latched: transient local)
     ``/lfd/dmp_plan`` (lfd_msgs/msg/DmpPlan): every plan made.
@@ -151,7 +151,8 @@ class DmpPlannerNode(Node):
             if not (math.isfinite(request.goal_threshold) and request.goal_threshold > 0):
                 raise DataError(f"goal_threshold must be > 0 m, got {request.goal_threshold}")
             plan = dmp.plan(pose_from_msg(request.start_pose), request.start_gripper, pose_from_msg(request.goal_pose),
-                            request.goal_gripper, start_velocity=velocity, tau=request.tau if request.tau > 0 else None,
+                            request.goal_gripper, start_velocity=velocity,
+                            start_gripper_velocity=float(request.start_gripper_velocity), tau=request.tau if request.tau > 0 else None,
                             dt=dt, goal_threshold=request.goal_threshold,
                             max_time=request.max_time if request.max_time > 0 else None, t0=request.t0,
                             goal_angle_threshold=float(self.get_parameter("goal_angle_threshold").value),

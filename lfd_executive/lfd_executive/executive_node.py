@@ -155,7 +155,7 @@ class DdsPlanner:
         self.client = node.create_client(PlanDmp, "/lfd/plan_dmp", callback_group=group)
 
     def plan(self, dmp, arm, start_pose, start_gripper, goal_pose, goal_gripper, dt, goal_threshold, max_time,
-             start_velocity=None):
+             start_velocity=None, start_gripper_velocity=0.0):
         from geometry_msgs.msg import Twist, Vector3
 
         from lfd_executive.dmp import CartesianDmp
@@ -168,7 +168,8 @@ class DdsPlanner:
         req = PlanDmp.Request(dmp=dmp_to_msg(CartesianDmp.from_dict(dmp)), arm=int(arm), start_pose=pose_to_msg(start_pose),
                               start_velocity=Twist(linear=Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2])),
                                                    angular=Vector3(x=float(v[3]), y=float(v[4]), z=float(v[5]))),
-                              start_gripper=float(start_gripper), t0=0.0, goal_pose=pose_to_msg(goal_pose),
+                              start_gripper=float(start_gripper), start_gripper_velocity=float(start_gripper_velocity or 0.0),
+                              t0=0.0, goal_pose=pose_to_msg(goal_pose),
                               goal_gripper=float(goal_gripper), goal_threshold=float(goal_threshold), tau=0.0,
                               dt=float(dt), max_time=float(max_time))
         res = wait_future(self.client.call_async(req), 30.0, "planning the DMP")

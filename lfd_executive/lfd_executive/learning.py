@@ -133,11 +133,19 @@ def model_from_segmentation(demos: list[Demonstration], segmentation, config: Le
     keys, trajectories = [], []
     for seg in segmentation.segments():
         d = by_id[seg.demo_id]
-        sl = slice(seg.start, seg.end + 1)
         if seg.length < MIN_EXEMPLAR_LENGTH:
             continue  # too short for a DMP; the sequencers skip such exemplars (lfd_fsa)
+        # Under the VAR(1) model a step's label explains the transition y_{t-1} -> y_t
+        # (lfd_segmentation.preprocess.design), so a segment labelled from ``start`` is the motion from
+        # y_{start-1}, the previous segment's last sample: where the robot stands when it begins, having
+        # executed the previous segment's DMP to that goal. Cut at ``start`` instead, consecutive DMPs
+        # leave out the step between two segments, a jump of 1 cm at 0.1 m/s that the next plan carries
+        # (decaying only with the phase) into its movement. Such a segment starts mid-motion, its
+        # gripper included (a carry cut as the grasp still closes): the replay plans it with the
+        # exemplar's start velocity, the gripper's rate too (lfd_executive.replay, "Start state").
+        sl = slice(max(seg.start - 1, 0), seg.end + 1)
         keys.append(exemplar_key(seg))
-        trajectories.append((d.times[sl] - d.times[seg.start], d.ee_pose(seg.arm)[sl], d.gripper(seg.arm)[sl]))
+        trajectories.append((d.times[sl] - d.times[sl.start], d.ee_pose(seg.arm)[sl], d.gripper(seg.arm)[sl]))
     learned = stages.learn_dmps(trajectories, config.dmp_basis, config.dmp_num_bases, cancel=cancel)
     check_cancel()
     dmps = dict(zip(keys, learned))

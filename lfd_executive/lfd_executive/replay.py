@@ -19,15 +19,21 @@ exemplar by the critically damped transient ``-v0 t exp(-sqrt(K) t / tau)`` (wit
 exemplar's duration, about ``0.37 v0 tau / sqrt(K)`` at its largest, at ``t = tau / sqrt(K)``). For the
 whiteboard's X under the shared segmentation defaults (an exemplar of about 6 s that starts at
 50 mm/s, the carry to the board still moving) that is 1 cm of lag about 0.6 s in, enough to keep
-the first pen-down stroke off the board (0 / 3 trials from rest, 2 / 3 with the start velocity,
-seeds 0 and 1; issue 11 notes). The robot itself arrives at every primitive at rest (each
-joint plan ends at zero velocity and the executive waits for it), so its measured velocity is no
-help. By default (``start_velocity="exemplar"``) the plan therefore starts at the robot's current
-pose with the exemplar's own start velocity (``demo_start_velocity``, in the torso frame, the frame
-of the forcing term): the DMP's trajectory is the exemplar's, moved to the new start and goal, and
-the arm's position controller takes up the step from rest to that velocity within its first
-samples (0.1 s apart), as it does for the teacher's own trajectories. ``start_velocity="rest"``
-plans every DMP from rest (v0 = 0), as this executive did before.
+the first pen-down stroke off the board (0 / 3 trials from rest; issue 11 notes). The exemplar
+itself begins at the sample before its segment's first label (lfd_executive.learning), where the
+previous primitive ends, so the robot stands at the exemplar's start pose. The robot arrives at
+every primitive at rest (each joint plan ends at zero velocity and the executive waits for it), so
+its measured velocity is no help. By default (``start_velocity="exemplar"``) the plan therefore
+starts at the robot's current pose with the exemplar's own start velocity (``demo_start_velocity``,
+in the torso frame, the frame of the forcing term) and the exemplar's start rate of the gripper
+opening (``demo_start_gripper_velocity``): the DMP's trajectory is the exemplar's, moved to the new
+start and goal, and the arm's position controller takes up the step from rest to that velocity
+within its first samples (0.1 s apart), as it does for the teacher's own trajectories. The gripper
+matters as much as the arm: a carry cut as the grasp still closes (56 mm/s in a pick-and-place
+exemplar) and planned with the gripper at rest opens by the same transient, 4.9 mm there, enough
+for the held block to slip out of the fingers (the simulator releases it above the grasp opening
+plus 4 mm). ``start_velocity="rest"`` plans every DMP from rest (arm and gripper), as this
+executive did before.
 """
 from __future__ import annotations
 
@@ -59,18 +65,19 @@ class Robot(Protocol):
 class Planner(Protocol):
     def plan(self, dmp: dict, arm: int, start_pose: np.ndarray, start_gripper: float, goal_pose: np.ndarray,
              goal_gripper: float, dt: float, goal_threshold: float, max_time: float,
-             start_velocity: np.ndarray | None = None): ...
+             start_velocity: np.ndarray | None = None, start_gripper_velocity: float = 0.0): ...
 
 
 class CorePlanner:
     """Plans with lfd_executive.dmp in-process."""
 
     def plan(self, dmp, arm, start_pose, start_gripper, goal_pose, goal_gripper, dt, goal_threshold, max_time,
-             start_velocity=None):
+             start_velocity=None, start_gripper_velocity=0.0):
         from lfd_executive.dmp import CartesianDmp
 
         return CartesianDmp.from_dict(dmp).plan(start_pose, start_gripper, goal_pose, goal_gripper,
-                                                start_velocity=start_velocity, dt=dt,
+                                                start_velocity=start_velocity,
+                                                start_gripper_velocity=start_gripper_velocity, dt=dt,
                                                 goal_threshold=goal_threshold, max_time=max_time)
 
 
@@ -252,6 +259,11 @@ class TaskReplayer:
         v = dmp.get("demo_start_velocity") if self.start_velocity == "exemplar" else None
         return np.zeros(6) if v is None else np.asarray(v, float).reshape(6)
 
+    def plan_start_gripper_velocity(self, dmp: dict) -> float:
+        """The DMP's start rate of the gripper opening (m/s; 0 for a model learned before it was kept)."""
+        v = dmp.get("demo_start_gripper_velocity") if self.start_velocity == "exemplar" else None
+        return float(v or 0.0)
+
     def _execute_node(self, node: str, observation: Observation, cancel) -> PrimitiveRecord:
         exemplar = self.sequencer.choose_exemplar(node, observation)
         seg = exemplar.segment
@@ -268,7 +280,8 @@ class TaskReplayer:
         max_time = max(3.0, 3.0 * demo_duration)
         plan = self.planner.plan(self.model.dmps[key], seg.arm, observation.ee_pose(seg.arm), observation.gripper(seg.arm),
                                  goal, goal_gripper, self.dt, self.goal_threshold, max_time,
-                                 start_velocity=self.plan_start_velocity(self.model.dmps[key]))
+                                 start_velocity=self.plan_start_velocity(self.model.dmps[key]),
+                                 start_gripper_velocity=self.plan_start_gripper_velocity(self.model.dmps[key]))
         record = PrimitiveRecord(node=node, exemplar=key, coordinate_frame=seg.coordinate_frame or FRAME_NONE, arm=seg.arm,
                                  planned_goal=[float(x) for x in goal], planned_gripper=goal_gripper,
                                  plan_points=len(plan.times), success=False, detail="")

@@ -91,6 +91,50 @@ def test_start_velocity_adds_the_critically_damped_transient():
     assert rest.at_goal and moving.at_goal                                 # both still converge to the goal
 
 
+def test_gripper_start_velocity_adds_the_same_transient_and_keeps_a_closing_grasp_closed():
+    """The gripper opening is a transformation system like a position (eq. 4.1), so the same known
+    answer holds for it: plans that differ only in the start rate of the opening y0' differ by
+    y0' t exp(-sqrt(K) t / tau). The case that matters (issue 11): a carry cut while the grasp still
+    closes (here 56 mm/s at the cut, settling on the object 5.6 mm lower). Planned with the gripper at
+    rest, the opening lags the exemplar's by up to 0.37 |y0'| tau / sqrt(K) and rises above its
+    start: the fingers open on the object. Planned with the exemplar's start rate (``demo_start_gripper_velocity``, kept
+    by the fit) the plan follows the exemplar and never opens beyond its start."""
+    t, poses, _ = exemplar(40)                               # a 3.9 s carry (positions and orientation)
+    closed, rate = 0.045, -0.056
+    grip = closed + (-rate * 0.1) * np.exp(t / -0.1)          # at t = 0: closing at 56 mm/s, 5.6 mm above the grasp
+    dmp = CartesianDmp.fit(t, poses, grip)
+    y0dot = dmp.demo_start_gripper_velocity
+    assert y0dot == pytest.approx(rate, rel=0.25)             # the spline's end estimate of the cut's rate
+    assert CartesianDmp.from_dict(json.loads(json.dumps(dmp.to_dict()))).demo_start_gripper_velocity == y0dot
+    moving = dmp.plan(poses[0], grip[0], poses[-1], grip[-1], start_velocity=dmp.demo_start_velocity,
+                      start_gripper_velocity=y0dot)
+    rest = dmp.plan(poses[0], grip[0], poses[-1], grip[-1], start_velocity=dmp.demo_start_velocity)
+    n = min(len(moving.times), len(rest.times))
+    omega = math.sqrt(dmp.k_gain) / dmp.tau
+    transient = y0dot * moving.times[:n] * np.exp(-omega * moving.times[:n])
+    peak = math.exp(-1.0) * abs(y0dot) / omega
+    assert peak > 0.003                                                    # 3 mm: the test is not vacuous
+    assert np.abs(moving.grippers[:n] - rest.grippers[:n] - transient).max() <= 0.01 * peak
+    assert np.allclose(moving.poses[:n], rest.poses[:n])                   # the arm's plan is unchanged
+    assert moving.gripper_velocities[0] == pytest.approx(y0dot) and rest.gripper_velocities[0] == 0.0
+    m = len(grip)
+    assert np.abs(moving.grippers[:m] - grip).max() <= 0.001                # the exemplar, reproduced
+    assert (rest.grippers[:m] - grip).max() >= 0.8 * peak                   # from rest it lags by the transient ...
+    assert rest.grippers.max() - grip[0] >= 0.0015                          # ... and opens beyond its start
+    assert moving.grippers.max() - grip[0] <= 0.0005                        # with the rate it does not
+    assert rest.at_goal and moving.at_goal
+
+
+def test_a_dmp_learned_before_the_gripper_start_velocity_was_kept_plans_its_gripper_from_rest():
+    t, poses, grip = exemplar(30)
+    d = CartesianDmp.fit(t, poses, grip).to_dict()
+    del d["demo_start_gripper_velocity"]
+    old = CartesianDmp.from_dict(d)
+    assert old.demo_start_gripper_velocity == 0.0
+    with pytest.raises(DataError, match="start gripper velocity"):
+        old.plan(poses[0], grip[0], poses[-1], grip[-1], start_gripper_velocity=float("nan"))
+
+
 def test_translated_start_and_goal_translate_the_plan():
     t, poses, grip = exemplar(30)
     dmp = CartesianDmp.fit(t, poses, grip)

@@ -21,6 +21,10 @@ def test_message_round_trips():
     back = dmp_from_msg(dmp_to_msg(dmp))
     assert back.to_dict() == dmp.to_dict()    # exact, demo_start_velocity included (a DmpParameters field)
     assert np.any(dmp.demo_start_velocity != 0)
+    cut = CartesianDmp.fit(t[5:] - t[5], poses[5:], grip[5:])     # starts while the gripper closes
+    assert cut.demo_start_gripper_velocity < -0.01
+    assert dmp_to_msg(cut).demo_start_gripper_velocity == cut.demo_start_gripper_velocity
+    assert dmp_from_msg(dmp_to_msg(cut)).to_dict() == cut.to_dict()
     plan = dmp.plan(poses[0], grip[0], poses[-1], grip[-1])
     msg = plan_to_msg(plan, arm=1)
     assert msg.header.frame_id == "torso" and msg.arm == 1 and msg.at_goal == plan.at_goal
@@ -105,3 +109,11 @@ def test_dmp_planner_node(ros_node, start_node):
     assert proc.alive()
     r = call_service(ros_node, plan, preq)
     assert r.success and r.at_goal
+    # the gripper's start rate (PlanDmp.start_gripper_velocity): the plan starts closing at it
+    closing = PlanDmp.Request(dmp=dmp_msg, arm=0, start_pose=preq.start_pose, start_gripper=float(grip[0]),
+                              start_gripper_velocity=-0.05, goal_pose=preq.goal_pose, goal_gripper=float(grip[-1]),
+                              goal_threshold=0.01, dt=0.1)
+    r = call_service(ros_node, plan, closing)
+    assert r.success and r.at_goal, r.message
+    pc = plan_from_msg(r.plan)
+    assert pc.gripper_velocities[0] == pytest.approx(-0.05) and pc.grippers[1] - p.grippers[1] < -0.002

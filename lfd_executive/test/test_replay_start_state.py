@@ -1,4 +1,6 @@
-"""The DMP start state at replay (lfd_executive.replay, module docstring "Start state").
+"""The DMP start state at replay (lfd_executive.replay, module docstring "Start state") and the
+exemplar each DMP is learned from (lfd_executive.learning: a segment is the motion from the sample
+before its first label, under the VAR(1) model).
 
 A segment cut from a continuous demonstration starts in motion. The replayer plans its DMP from
 the robot's current pose with the exemplar's own start velocity (``start_velocity="exemplar"``,
@@ -36,17 +38,18 @@ class RecordingPlanner:
     def __init__(self) -> None:
         from lfd_executive.replay import CorePlanner
 
-        self.core, self.start_velocities = CorePlanner(), []
+        self.core, self.start_velocities, self.gripper_velocities = CorePlanner(), [], []
 
-    def plan(self, *args, start_velocity=None, **kw):
+    def plan(self, *args, start_velocity=None, start_gripper_velocity=0.0, **kw):
         self.start_velocities.append(None if start_velocity is None else np.asarray(start_velocity, float))
-        return self.core.plan(*args, start_velocity=start_velocity, **kw)
+        self.gripper_velocities.append(start_gripper_velocity)
+        return self.core.plan(*args, start_velocity=start_velocity, start_gripper_velocity=start_gripper_velocity, **kw)
 
 
-def replay(model, start_velocity):
+def replay(model, start_velocity, planner=None):
     from lfd_executive.replay import TaskReplayer
 
-    robot, planner = RecordingRobot(), RecordingPlanner()
+    robot, planner = RecordingRobot(), planner or RecordingPlanner()
     result = TaskReplayer(model, robot, planner, method="fixed-order", start_velocity=start_velocity).run(timeout=60)
     assert result.success, result.message
     return result, robot.executed, planner.start_velocities
@@ -94,3 +97,50 @@ def test_an_unknown_start_velocity_policy_is_refused(model):
     with pytest.raises(DataError, match="start velocity"):
         TaskReplayer(model, RecordingRobot(), start_velocity="measured")
 
+
+
+def test_the_gripper_is_planned_with_its_exemplars_start_rate(model):
+    """The exemplar's gripper rate at its start (``demo_start_gripper_velocity``) goes to the planner
+    with the arm's start velocity, and the plan's gripper starts at that rate; "rest" plans it at 0."""
+    from dataclasses import replace
+
+    key = "syn_01:left:10-19"
+    model = replace(model, dmps={**model.dmps, key: {**model.dmps[key], "demo_start_gripper_velocity": -0.056}})
+    planner = RecordingPlanner()
+    moving, plans, _ = replay(model, "exemplar", planner)
+    rates = dict(zip((r.exemplar for r in moving.executed), planner.gripper_velocities))
+    assert rates == {k: (-0.056 if k == key else 0.0) for k in rates} and key in rates
+    planner = RecordingPlanner()
+    still, plans_rest, _ = replay(model, "rest", planner)
+    assert planner.gripper_velocities == [0.0] * len(still.executed)
+    # the known answer (test_dmp): the two plans' grippers differ by y0' t exp(-sqrt(K) t / tau)
+    i = [r.exemplar for r in moving.executed].index(key)
+    a, b = plans[i], plans_rest[i]
+    n = min(len(a.times), len(b.times))
+    omega = math.sqrt(model.dmps[key]["k_gain"]) / model.dmps[key]["tau"]
+    transient = -0.056 * a.times[:n] * np.exp(-omega * a.times[:n])
+    assert np.abs(a.grippers[:n] - b.grippers[:n] - transient).max() <= 1e-4
+    assert transient.min() < -0.002 and a.gripper_velocities[0] == pytest.approx(-0.056)
+
+
+def test_a_segments_dmp_starts_at_the_previous_segments_last_sample_and_the_primitives_chain(model):
+    """Under the VAR(1) model the label of step t explains y_{t-1} -> y_t, so segment [a, b] is learned
+    on y_{a-1} .. y_b: its DMP starts where the previous segment's DMP ends (no one-step jump between
+    consecutive primitives), and in the replay each plan starts at its own exemplar's start."""
+    segs = sorted((s for s in model.segmentation.segments() if s.demo_id == "syn_01"), key=lambda s: s.start)
+    demo = model.demonstration("syn_01")
+    assert [(s.start, s.end) for s in segs] == [(0, 9), (10, 19), (20, 29)]
+    dmps = [model.dmps[f"syn_01:left:{s.start}-{s.end}"] for s in segs]
+    for s, d in zip(segs, dmps):
+        first = max(s.start - 1, 0)
+        assert np.allclose(d["start_pose"], demo.left_pose[first])
+        assert np.allclose(d["goal_pose"], demo.left_pose[s.end])
+        assert d["demo_duration"] == pytest.approx(demo.times[s.end] - demo.times[first])
+    for a, b in zip(dmps, dmps[1:]):
+        assert np.allclose(a["goal_pose"], b["start_pose"])        # the exemplars chain
+    assert np.linalg.norm(demo.left_pose[10, :3] - demo.left_pose[9, :3]) > 0.009   # the step they used to skip
+    result, plans, _ = replay(model, "exemplar")
+    keys = [r.exemplar for r in result.executed]
+    assert len({k.split(":")[0] for k in keys}) == 1        # fixed-order: one demonstration's sequence
+    for plan, key in zip(plans[1:], keys[1:]):  # the robot stands at the previous plan's end (within its goal threshold)
+        assert np.linalg.norm(plan.poses[0, :3] - model.dmps[key]["start_pose"][:3]) <= 0.003   # not a step away

@@ -87,7 +87,7 @@ class LinePlanner:
     """A straight line from the start pose to the goal, always at the goal."""
 
     def plan(self, dmp, arm, start_pose, start_gripper, goal_pose, goal_gripper, dt, goal_threshold, max_time,
-             start_velocity=None):
+             start_velocity=None, start_gripper_velocity=0.0):
         s = np.linspace(0, 1, 5)[:, None]
         poses = np.asarray(start_pose) + s * (np.asarray(goal_pose) - np.asarray(start_pose))
         return SimpleNamespace(times=dt * np.arange(5), poses=poses, grippers=np.full(5, goal_gripper), at_goal=True)

@@ -14,6 +14,7 @@ float64 start_gripper            # gripper opening at the start (m)
 float64 goal_gripper             # gripper opening at the end (m)
 float64 demo_duration            # duration T of the demonstration (s)
 geometry_msgs/Twist demo_start_velocity  # start velocity of the demonstration as learned (linear m/s, angular rad/s): with it a plan reproduces the exemplar
+float64 demo_start_gripper_velocity      # rate of the gripper opening at the demonstration's start (m/s, < 0 closing); 0: at rest (older DMPs)
 # orientation chart: "" or "goal" (rotation vector at the goal, |rotation| < pi) or "twist"
 # (relative to the start, swing-twist, the twist about twist_axis unwrapped: a multi-turn segment
 # such as a screwing, whose demonstrated total turn twist_angle exceeds pi)
