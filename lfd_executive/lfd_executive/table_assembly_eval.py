@@ -454,7 +454,7 @@ def run_trial(model, method: str, configuration: dict, *, assists: bool, seed: i
     return {"success": bool(verdict.success), "assists": operator.count, "assist_moves": operator.moves,
             "reason": verdict.reason.split(":")[0] if verdict.reason else "", "verdict": str(verdict),
             "replay_reached_end": bool(result.success), "replay_message": result.message,
-            "primitives": [{"node": r.node, "arm": r.arm, "frame": r.coordinate_frame, "success": r.success,
+            "primitives": [{"node": r.node, "exemplar": r.exemplar, "arm": r.arm, "frame": r.coordinate_frame, "success": r.success,
                             "detail": r.detail, "after": after} for r, after in zip(result.executed, states)],
             "sim_s": round(sim_time, 1), "wall_s": round(time.perf_counter() - t0, 1)}
 
