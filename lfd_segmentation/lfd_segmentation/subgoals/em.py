@@ -2,10 +2,23 @@
 baseline clustering of Sec. 3.4.1: run 10 times, keep the fit with the highest log likelihood,
 hard-assign each point to its most responsible component.
 
-The E-M itself is scikit-learn's ``GaussianMixture`` (full covariances; ``n_init`` restarts from
-k-means++ initialisations, the best kept by likelihood; its E-step works with log-probabilities,
-the "rescaling" the thesis mentions). A small ridge (``reg_covar``) keeps covariances positive
-definite.
+The E-M itself is scikit-learn's ``GaussianMixture`` (full covariances; its E-step works with
+log-probabilities, the "rescaling" the thesis mentions). A small ridge (``reg_covar``) keeps
+covariances positive definite.
+
+Initialisation of the restarts (the thesis is silent; chosen here, issue #16): each restart starts
+from K distinct data points drawn at random as the means (``init="random_from_data"``), so the 10
+restarts explore different local optima, as the thesis' "E-M can get stuck in local minima, we run
+it 10 times" presumes. scikit-learn's default, a converged k-means partition per restart, was used
+before and is not: on the Light-Chain subgoals k-means (Euclidean, dominated by the four broad
+distances to the other lights) lands in nearly the same "quadrant" partition in every restart,
+and E-M started there stays there. With K = 4 (seed 0) that happened in 2 of 5 repeats: the kept
+fit's log likelihood was -153,230 (repeat 1) and -152,957 (repeat 3), 19,000 nats below the
+light-structured optimum that random-point starts reach (-134,202 and -133,962; E-M started from
+the true lights converges to the same), and its four termination sets each held 88-92 % of all
+samples, so E-M (4) options were no better than none. Random-point starts found the lights'
+clusters for every K = 2..6 tried (``benchmarks/subgoals_em_clusters.py``). ``init="kmeans"``
+gives the old behaviour.
 """
 from __future__ import annotations
 
@@ -30,7 +43,7 @@ class EmResult:
 
 
 def fit_em(X: np.ndarray, k: int, restarts: int = 10, seed: int = 0, max_iter: int = 200, tol: float = 1e-3,
-           reg_covar: float = 1e-6) -> EmResult:
+           reg_covar: float = 1e-6, init: str = "random_from_data") -> EmResult:
     from sklearn.mixture import GaussianMixture
 
     X = np.asarray(X, float)
@@ -43,7 +56,7 @@ def fit_em(X: np.ndarray, k: int, restarts: int = 10, seed: int = 0, max_iter: i
     if not np.all(np.isfinite(X)):
         raise ValueError("E-M data contain NaN or infinite values")
     gm = GaussianMixture(n_components=int(k), covariance_type="full", n_init=int(restarts), max_iter=max_iter,
-                         tol=tol, reg_covar=reg_covar, random_state=int(seed) % (2 ** 32))
+                         tol=tol, reg_covar=reg_covar, init_params=init, random_state=int(seed) % (2 ** 32))
     gm.fit(X)
     labels = gm.predict(X).astype(np.int64)
     return EmResult(labels=labels, means=gm.means_.copy(), covariances=gm.covariances_.copy(),
