@@ -16,6 +16,7 @@ import dataclasses
 import sys
 import time
 
+from lfd_segmentation.subgoals.em import EM_INITS
 from lfd_segmentation.subgoals.experiment import (DEFAULT_SCALE, THESIS_SCALE, _progress_total, agent_names,
                                                   run_experiment)
 
@@ -35,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--" + name.replace("_", "-"), type=typ, default=None, metavar="N",
                        help=f"override (default scale {getattr(DEFAULT_SCALE, name)}, thesis {getattr(THESIS_SCALE, name)})")
     p.add_argument("--em-k", type=int, nargs="+", default=None, metavar="K", help="E-M cluster counts (default 2 3 4 5 6)")
+    p.add_argument("--em-init", choices=EM_INITS, default=None,
+                   help="how the E-M restarts start (default random_from_data: K random data points as means; kmeans: "
+                        "a converged k-means partition, scikit-learn's default, the old behaviour)")
     p.add_argument("--igmm-all-clusters", action="store_true",
                    help="make every IGMM cluster an option, as the thesis does (default: degenerate clusters, fewer "
                         "than d + 1 samples, and redundant ones, all samples inside other options' sets, are not)")
@@ -74,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
     changes = {n: getattr(args, n) for n in _OVERRIDES if getattr(args, n) is not None}
     if getattr(args, "igmm_all_clusters", False):
         changes["igmm_option_rule"] = False
+    if getattr(args, "em_init", None) is not None:
+        changes["em_init"] = args.em_init
     if args.em_k is not None:
         changes["em_k"] = tuple(args.em_k)
     cfg = dataclasses.replace(cfg, **changes)
@@ -88,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
           f"{cfg.episodes} episodes; {cfg.subgoal_samples} subgoal samples ({cfg.collect_episodes_per_task} episode(s) "
           f"per task); IGMM {cfg.igmm_chains} chain(s) x "
           f"({cfg.igmm_burn_in} + {cfg.igmm_samples}) sweeps; "
-          f"E-M K = {list(cfg.em_k)} ({cfg.em_restarts} restarts); gestation {cfg.gestation_episodes} episodes; "
+          f"E-M K = {list(cfg.em_k)} ({cfg.em_restarts} restarts, init {cfg.em_init}); gestation {cfg.gestation_episodes} episodes; "
           f"{args.jobs} worker process{'es' if args.jobs > 1 else ''}",
           file=sys.stderr)
     bar = None if args.quiet else _Bar(_progress_total(cfg))

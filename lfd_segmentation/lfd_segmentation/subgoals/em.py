@@ -27,6 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 
 
+EM_INITS = ("random_from_data", "kmeans", "k-means++", "random")   # scikit-learn's init_params
+
+
 @dataclass
 class EmResult:
     labels: np.ndarray       # (N,) hard assignments 0..K-1 (argmax responsibility)
@@ -51,6 +54,8 @@ def fit_em(X: np.ndarray, k: int, restarts: int = 10, seed: int = 0, max_iter: i
         raise ValueError(f"E-M needs an N x d array, got shape {X.shape}")
     if not 1 <= k <= X.shape[0]:
         raise ValueError(f"E-M needs 1 <= K <= N (K = {k}, N = {X.shape[0]})")
+    if init not in EM_INITS:
+        raise ValueError(f"E-M init must be one of {EM_INITS}, got {init!r}")
     if restarts < 1:
         raise ValueError(f"restarts must be >= 1, got {restarts}")
     if not np.all(np.isfinite(X)):

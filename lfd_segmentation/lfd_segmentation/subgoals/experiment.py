@@ -12,7 +12,7 @@ Per repeat:
    tasks whose three lights are all close) clusters of their own: with seed 0, repeats 4 and 5
    had 4 and 6 clusters; with 1 episode per task both have 3;
 2. clustering: IGMM (burn-in, then keep the best-joint-likelihood sample) and E-M for every K in
-   ``em_k`` (10 restarts each);
+   ``em_k`` (10 restarts each, from random data points: em.py);
 3. termination sets from the clusters (Mahalanobis balls), plus the hand-coded perfect sets; the
    IGMM's degenerate and redundant clusters are not made options (``options.option_sets_from_clusters``,
    a stated deviation; ``igmm_option_rule=False`` maps every cluster, as the thesis does). E-M is
@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lfd_segmentation.subgoals import agents, lightchain
-from lfd_segmentation.subgoals.em import fit_em
+from lfd_segmentation.subgoals.em import EM_INITS, fit_em
 from lfd_segmentation.subgoals.igmm import fit_igmm
 from lfd_segmentation.subgoals.options import (TerminationSets, hand_coded_light_chain, option_sets_from_clusters,
                                                termination_sets_from_clusters)
@@ -56,6 +56,7 @@ class ExperimentConfig:
     igmm_chains: int = 1             # independent chains; the highest-joint sample over all of them is kept
     igmm_option_rule: bool = True    # degenerate / redundant IGMM clusters are not made options (options.py)
     em_restarts: int = 10
+    em_init: str = "random_from_data"   # restarts from K random data points (em.py); "kmeans": the old starts
     em_k: tuple = (2, 3, 4, 5, 6)
     gestation_episodes: int = 400
     novel_tasks: int = 1000
@@ -78,6 +79,8 @@ class ExperimentConfig:
             raise ValueError(f"em_k must list cluster counts >= 1, got {self.em_k}")
         if 3 not in tuple(self.em_k):
             raise ValueError("em_k must include 3 (the E-M (K = 3) agent of Figure 3.3a)")
+        if self.em_init not in EM_INITS:
+            raise ValueError(f"em_init must be one of {EM_INITS}, got {self.em_init!r}")
         if not self.igmm_prior_scale > 0:
             raise ValueError(f"igmm_prior_scale must be positive, got {self.igmm_prior_scale}")
 
@@ -188,7 +191,7 @@ def run_repeat(cfg: ExperimentConfig, r: int, progress=None) -> RepeatResult:
     em_ll = {}
     em_rule = {}
     for k in cfg.em_k:
-        em = fit_em(X, int(k), cfg.em_restarts, seed=int(rng.integers(2 ** 31)))
+        em = fit_em(X, int(k), cfg.em_restarts, seed=int(rng.integers(2 ** 31)), init=cfg.em_init)
         sets[f"E-M ({k})"] = termination_sets_from_clusters(X, em.labels, em.means, em.covariances, f"E-M ({k})")
         em_ll[int(k)] = em.log_likelihood
         es = option_sets_from_clusters(X, em.labels, em.means, em.covariances)
