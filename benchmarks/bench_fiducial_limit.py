@@ -14,8 +14,10 @@ object in plain view (the grid), with a margin of 1.5
 (:func:`lfd_sim_bridge.fiducials.choose_reprojection_limit`); printed with what it keeps and drops
 of each group and the error distributions. Then the detector as the bridge runs it (that limit,
 its history built from the detections it accepts) at several IPPE ambiguity ratios
-(``DEFAULT_AMBIGUITY_RATIO``): false rejects (good detections dropped) and false accepts (bad
-ones kept, with their errors) on the same frames.
+(``DEFAULT_AMBIGUITY_RATIO``), without and with the support constraint (the torso's pose given, as
+the bridge gives it: a detection inside the table is moved back along the viewing ray): false
+rejects (good detections dropped) and false accepts (bad ones kept, with their errors) on the same
+frames.
 
     tools/with-overlay python benchmarks/bench_fiducial_limit.py [--quick]
 """
@@ -33,28 +35,31 @@ from lfd_sim_bridge.sim import Pr2Sim
 
 
 RATIOS = (1.6, 2.0, 3.0, 4.0, 6.0)   # IPPE ambiguity ratios run as the bridge runs the detector
+FRAMES = itertools.count()            # frame numbers (a detection is (frame, object))
 
 
 def detectors(scene, sim) -> dict:
     """'all': no limit (every detection, for choosing the limit); ('bridge', r): the bridge's
-    limit at ambiguity ratio r."""
+    limit at ambiguity ratio r, without the support constraint; ('bridge+support', r): with it."""
     K = sim.camera_matrix()
     dets = {"all": FiducialDetector.for_scene(scene, K, max_reprojection_error=np.inf)}
-    for r in RATIOS:
-        dets[("bridge", r)] = FiducialDetector.for_scene(scene, K, max_reprojection_error=DEFAULT_MAX_REPROJECTION_ERROR,
-                                                         ambiguity_ratio=r)
+    for kind, r in itertools.product(("bridge", "bridge+support"), RATIOS):
+        dets[(kind, r)] = FiducialDetector.for_scene(scene, K, max_reprojection_error=DEFAULT_MAX_REPROJECTION_ERROR,
+                                                     ambiguity_ratio=r)
     return dets
 
 
 def measure(sim, dets, samples, case) -> None:
     rgb, K, cam = sim.render_head_camera()
     gt = sim.object_poses()
+    torso = sim.torso_pose_world()
+    frame = next(FRAMES)
     for name, det in dets.items():
-        for d in det.detect(rgb, cam):
+        for d in det.detect(rgb, cam, torso_in_world=torso if name[0] == "bridge+support" else None):
             if d.object_id in gt:
                 pos = float(np.linalg.norm(d.pose[:3] - gt[d.object_id][:3]))
                 ang = float(np.degrees(quat_angle(d.pose[3:], gt[d.object_id][3:])))
-                samples.setdefault(name, []).append((case, d.object_id, d.reprojection_error, pos, ang))
+                samples.setdefault(name, []).append((case, d.object_id, d.reprojection_error, pos, ang, frame))
 
 
 def grid(scene_name: str, xs, ys, yaws, samples) -> None:
@@ -105,7 +110,7 @@ def main() -> int:
     ap.add_argument("--position-tolerance", type=float, default=0.010, help="m")
     ap.add_argument("--angle-tolerance", type=float, default=5.0, help="deg")
     args = ap.parse_args()
-    by_detector: dict = {}   # detector name -> [(case, object, reprojection error, position error, angle error)]
+    by_detector: dict = {}   # detector name -> [(case, object, reprojection error, position error, angle error, frame)]
     samples = by_detector
     n = 3 if args.quick else 5
     grid("pick_and_place", np.linspace(0.48, 0.85, n), np.linspace(-0.2, 0.4, n + 1), (-30.0, 0.0, 30.0), samples)
@@ -141,13 +146,15 @@ def main() -> int:
           f"drops {int((bad & (err > limit)).sum())}/{int(bad.sum())} bad ones (the {int((bad & (err <= limit)).sum())} "
           f"it keeps are off by up to {1000 * pos[bad & (err <= limit)].max() if (bad & (err <= limit)).any() else 0:.0f} mm)")
     n_good = int(good.sum())
-    for r in RATIOS:
-        got = by_detector.get(("bridge", r), [])
+    good_keys = {(s[5], s[1]) for s, ok in zip(samples, good) if ok}   # good as the lowest-error IPPE pose
+    for kind, r in itertools.product(("bridge", "bridge+support"), RATIOS):
+        got = by_detector.get((kind, r), [])
         g = [x for x in got if x[3] <= args.position_tolerance and x[4] <= args.angle_tolerance]
         b = sorted((round(1000 * x[3]), round(x[4])) for x in got if not (x[3] <= args.position_tolerance and x[4] <= args.angle_tolerance))
-        print(f"bridge detector ({DEFAULT_MAX_REPROJECTION_ERROR:g} px, ambiguity ratio {r:g}): keeps {len(g)} good "
-              f"(false rejects {n_good - len(g)} of {n_good}), {len(b)} bad (false accepts of the {int(bad.sum())}; "
-              f"(mm, deg) off: {b})")
+        lost = good_keys - {(x[5], x[1]) for x in g}
+        print(f"{kind} detector ({DEFAULT_MAX_REPROJECTION_ERROR:g} px, ambiguity ratio {r:g}): reports {len(got)} of "
+              f"{len(samples)}: {len(g)} good (largest error {1000 * max([x[3] for x in g], default=0):.1f} mm; false rejects "
+              f"{len(lost)} of the {n_good} good), {len(b)} bad (false accepts; (mm, deg) off: {b})")
     return 0
 
 

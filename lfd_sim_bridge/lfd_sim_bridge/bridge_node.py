@@ -50,7 +50,10 @@ detections whose mean corner reprojection error is larger are dropped, and publi
 ``/fiducials/rejected``. A marker partly hidden by the arm can still be decoded with mislocated
 corners, and its pose is then off by centimetres. Chosen from pose errors measured against ground
 truth over the workspace (``benchmarks/bench_fiducial_limit.py``): 1.5 x the largest error of a
-good detection in plain view (0.46 px); the earlier 0.3 px dropped objects in plain view).
+good detection in plain view (0.46 px); the earlier 0.3 px dropped objects in plain view). A
+detection that puts its object into the table (or a checkbox into the whiteboard) is moved back
+along the viewing ray onto it (the support constraint of :mod:`lfd_sim_bridge.fiducials`, from the
+torso's pose in the simulator's world).
 """
 from __future__ import annotations
 
@@ -269,8 +272,8 @@ class SimBridgeNode(Node):
                 self._detector = FiducialDetector.for_scene(self.sim.scene, K,
                                                             max_reprojection_error=self.max_reprojection_error)
             rejected: list = []
-            seen = [(d.object_id, d.marker_id, d.pose, d.reprojection_error)
-                    for d in self._detector.detect(rgb, cam, rejected=rejected)]
+            seen = [(d.object_id, d.marker_id, d.pose, d.reprojection_error)   # (the support constraint: the torso's pose)
+                    for d in self._detector.detect(rgb, cam, rejected=rejected, torso_in_world=self.sim.torso_pose_world())]
         except (ValueError, RuntimeError, ImportError) as exc:  # a failed render must not stop the physics
             self.get_logger().error(f"fiducial detection failed: {exc}", throttle_duration_sec=5.0)
             return
@@ -381,6 +384,7 @@ class SimBridgeNode(Node):
                 scene = scene.with_object_poses({o.object_id: pose_from_msg(o.pose) for o in request.objects})
             with self._lock:
                 self.sim.reset(scene)
+                self._detector = None   # markers, supports and pose history of the new scene (built at the next frame)
                 t = self.sim.time
             self.scene = base
             response.success = True

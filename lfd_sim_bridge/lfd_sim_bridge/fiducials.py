@@ -6,10 +6,10 @@ API::
 
     write_marker_textures(directory, ids=range(50))      # the PNG textures the simulator applies
     det = FiducialDetector(K, marker_sizes={id: side_m}, objects={id: (object_id, marker_in_object)})
-    det = FiducialDetector.for_scene(scene, K)           # sizes and offsets from the scene
-    for d in det.detect(rgb, camera_pose_in_torso):      # camera pose = optical frame in the torso frame
+    det = FiducialDetector.for_scene(scene, K)           # sizes, offsets and supports from the scene
+    for d in det.detect(rgb, camera_pose_in_torso, torso_in_world=torso_pose):   # camera pose = optical frame in torso
         d.object_id, d.marker_id, d.pose (7,) object pose in torso, d.reprojection_error (px)
-        d.marker_pose (7,) marker pose in torso, d.corners (4, 2) px
+        d.marker_pose (7,) marker pose in torso, d.corners (4, 2) px, d.support_correction (m)
         # a Detection also unpacks as (object_id, marker_id, pose_in_torso, reprojection_error)
     det.reset()                                          # forget the per-marker history (new scene)
 
@@ -34,11 +34,26 @@ Partly hidden markers (an arm over a corner) are still decoded, with a corner mo
 pixels; a square of known size fits such a quad with a small residual by tilting and moving away
 (measured: a corner 5 px off gives ~1 px mean error and a pose 60-100 mm deeper), or, with the
 other IPPE solution winning by a ratio of 1.9-2.0, an orientation 112 deg off.
-``DEFAULT_AMBIGUITY_RATIO`` (3) makes the second case a history decision; no single-image test
-measured (``benchmarks/bench_fiducial_limit.py``) separates the remaining wrong ones (11-29 mm off,
-<= 4 deg) from good detections in plain view: the largest corner's error, the rectified marker's
-correlation with its texture (whole and per corner), the contrast across its edges, the quad's side
-ratio, the IPPE ratio itself, and the jump from the marker's last reported pose all overlap.
+``DEFAULT_AMBIGUITY_RATIO`` (3) makes the second case a history decision.
+
+Support constraint (the object's known geometry and the table plane): a small marker seen
+obliquely gives its direction from the camera precisely and its distance poorly. Every wrong
+detection the reprojection limit and the ambiguity ratio let through (9 of the 24 of
+``benchmarks/bench_fiducial_limit.py``: 11-29 mm off, <= 4 deg; two of them in plain view, the
+small marker on the holder's front face at the far end of the grid, seven partly hidden by an arm)
+was off along the viewing ray, away from the camera, which put the object 8-23 mm *into* the surface
+it stands on; a good detection sank in by at most 7 mm. No single-image test separated them (the
+largest corner's error, the rectified marker's correlation with its texture, the contrast across
+its edges, the quad's side ratio, the IPPE ratio, the jump from the last pose all overlap), but an
+object cannot be inside the table: with ``torso_in_world`` given (the robot knows where its torso
+is, and the scene where the table top is), a detection whose object's lowest point (its shape at
+the estimated orientation, :class:`Support`) is below its support -- the table top, or the top of
+the static object a static object lies on (a checkbox on the whiteboard) -- is moved back along
+the viewing ray until it touches it (``Detection.support_correction``: by how much). That is the
+nearest pose along the direction in which the estimate is uncertain that is physically possible;
+it only ever moves an estimate toward the true pose when the error is a depth error and the object
+is on or above its support. Measured on the benchmark's 1207 detections: the 9 wrong ones come
+within 0.4-2.5 mm, the largest error of the 1183 good ones goes from 9.6 to 5.4 mm.
 """
 from __future__ import annotations
 
@@ -107,9 +122,47 @@ class Detection:
     reprojection_error: float       # mean corner error, pixels
     marker_pose: np.ndarray         # marker pose in the torso frame
     corners: np.ndarray             # (4, 2) image corners
+    support_correction: float = 0.0   # m moved back along the viewing ray out of its support (0: none)
 
     def __iter__(self):
         return iter((self.object_id, self.marker_id, self.pose, self.reprojection_error))
+
+
+@dataclass(frozen=True)
+class Support:
+    """The surface an object stands on or is above (world height ``height``: the table top, or
+    the top of the static object a static object lies on), and the object's shape (a scene
+    object's ``shape`` and ``size``), which give its lowest point at a pose."""
+    height: float
+    shape: str
+    size: tuple
+
+    def lowest(self, pose_world) -> float:
+        """World z of the object's lowest point at ``pose_world`` (7,)."""
+        p = np.asarray(pose_world, float)
+        R = quat_to_matrix(p[3:])
+        up = R[2, :]                     # the world's z axis in the object's frame
+        size = [float(x) for x in self.size]
+        if self.shape == "cylinder":
+            r, h = size
+            c = abs(up[2])
+            return float(p[2] - (h / 2 * c + r * np.sqrt(max(0.0, 1.0 - c * c))))
+        if self.shape == "leg":          # the wooden part, and the screw's tip below it
+            w, length, _, screw = size
+            body = p[2] - (w / 2 * (abs(up[0]) + abs(up[1])) + length / 2 * abs(up[2]))
+            return float(min(body, p[2] - (length / 2 + screw) * up[2]))
+        h = np.asarray(size[:3], float) / 2   # box, container
+        return float(p[2] - np.abs(up) @ h)
+
+
+def scene_supports(scene) -> dict[int, Support]:
+    """{marker id: :class:`Support`} of the scene's marker objects."""
+    out = {}
+    for mid, o in scene.marker_objects.items():
+        parent = scene.object(o.attached_to) if o.attached_to else None
+        height = parent.top_z if (parent is not None and parent.static and o.static) else scene.table.height
+        out[mid] = Support(float(height), o.shape, tuple(float(x) for x in o.size))
+    return out
 
 
 def _rodrigues_pose(rvec, tvec) -> np.ndarray:
@@ -122,7 +175,8 @@ class FiducialDetector:
 
     def __init__(self, K, marker_sizes: Mapping[int, float],
                  objects: Mapping[int, tuple[str, np.ndarray]] | None = None, dist_coeffs=None,
-                 max_reprojection_error: float = 2.0, ambiguity_ratio: float = DEFAULT_AMBIGUITY_RATIO, blur_ksize: int = 3):
+                 max_reprojection_error: float = 2.0, ambiguity_ratio: float = DEFAULT_AMBIGUITY_RATIO, blur_ksize: int = 3,
+                 supports: Mapping[int, Support] | None = None):
         self.K = np.asarray(K, float)
         if self.K.shape != (3, 3):
             raise ValueError(f"K must be 3x3, got {self.K.shape}")
@@ -132,6 +186,7 @@ class FiducialDetector:
         self.max_reprojection_error = float(max_reprojection_error)
         self.ambiguity_ratio = float(ambiguity_ratio)
         self.blur_ksize = int(blur_ksize)
+        self.supports = dict(supports or {})   # marker id -> Support (the support constraint; none: off)
         self._last: dict[int, np.ndarray] = {}
         params = cv2.aruco.DetectorParameters()
         # AprilTag-style edge refinement: on the rendered (aliased) images it removes the ~2 %
@@ -144,6 +199,7 @@ class FiducialDetector:
     @classmethod
     def for_scene(cls, scene, K, **kw) -> "FiducialDetector":
         objs = scene.marker_objects
+        kw.setdefault("supports", scene_supports(scene))
         return cls(K, scene.marker_sizes, {mid: (o.id, o.marker.offset) for mid, o in objs.items()}, **kw)
 
     def detect_markers(self, rgb: np.ndarray):
@@ -188,26 +244,31 @@ class FiducialDetector:
         cands = self.marker_pose_candidates(corners, size)
         return cands[0] if cands else (None, np.inf)
 
-    def detect(self, rgb: np.ndarray, camera_pose_in_torso, rejected: list | None = None) -> list[Detection]:
+    def detect(self, rgb: np.ndarray, camera_pose_in_torso, rejected: list | None = None,
+               torso_in_world=None) -> list[Detection]:
         """Object poses (torso frame) for every known marker visible in ``rgb``.
 
         Markers whose chosen pose's reprojection error exceeds ``max_reprojection_error`` are not
         returned; with a ``rejected`` list they are appended to it (as Detections, their error
         included), so that a caller can say an object was seen and why it was dropped.
+        ``torso_in_world`` (7,): the torso's pose in the world, for the support constraint
+        (module docstring; None: not applied).
         """
         out = []
         for corners, mid in zip(*self.detect_markers(rgb)):
-            d, accepted = self.estimate(corners, mid, camera_pose_in_torso)
+            d, accepted = self.estimate(corners, mid, camera_pose_in_torso, torso_in_world)
             if accepted:
                 out.append(d)
             elif rejected is not None and d is not None:
                 rejected.append(d)
         return out
 
-    def estimate(self, corners: np.ndarray, marker_id: int, camera_pose_in_torso) -> tuple[Detection | None, bool]:
+    def estimate(self, corners: np.ndarray, marker_id: int, camera_pose_in_torso,
+                 torso_in_world=None) -> tuple[Detection | None, bool]:
         """(Detection, accepted) for one marker's image corners (4, 2): the IPPE solution chosen
-        as the module docstring says; accepted when its reprojection error is within
-        ``max_reprojection_error`` (then it becomes the marker's history). (None, False): no pose."""
+        as the module docstring says, moved out of its support (with ``torso_in_world``);
+        accepted when its reprojection error is within ``max_reprojection_error`` (then it
+        becomes the marker's history). (None, False): no pose."""
         cam = np.asarray(camera_pose_in_torso, float)
         mid = int(marker_id)
         cands = self.marker_pose_candidates(corners, self.marker_sizes[mid])
@@ -224,11 +285,37 @@ class FiducialDetector:
             else:       # upright: the object's z axis closest to the torso's
                 choice = max(poses[:2], key=lambda p: quat_to_matrix(p[0][3:])[2, 2])
         obj_t, marker_t, err = choice
-        d = Detection(oid, mid, obj_t, err, marker_t, np.asarray(corners, float))
+        moved = 0.0
+        if torso_in_world is not None and mid in self.supports:
+            obj_t, marker_t, moved = out_of_support(self.supports[mid], obj_t, marker_t, cam, torso_in_world)
+        d = Detection(oid, mid, obj_t, err, marker_t, np.asarray(corners, float), support_correction=moved)
         if not err <= self.max_reprojection_error:
             return d, False
         self._last[mid] = obj_t
         return d, True
+
+
+def _translated(pose: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    out = np.array(pose, float)
+    out[:3] += shift
+    return out
+
+
+def out_of_support(support: Support, obj_t, marker_t, cam_t, torso_in_world):
+    """(object pose, marker pose, distance moved): both poses moved toward the camera along the
+    ray through the marker until the object's lowest point is on its support (unchanged when it
+    is not below it, or when the ray does not go down: no move along it can lift the object)."""
+    torso = np.asarray(torso_in_world, float)
+    sink = support.height - support.lowest(pose_compose(torso, obj_t))
+    if not sink > 0:
+        return obj_t, marker_t, 0.0
+    ray = np.asarray(marker_t[:3], float) - np.asarray(cam_t[:3], float)
+    ray /= np.linalg.norm(ray)
+    down = -float(quat_to_matrix(torso[3:])[2, :] @ ray)   # how fast the ray goes down, per m along it
+    if down <= 1e-3:
+        return obj_t, marker_t, 0.0
+    t = sink / down
+    return _translated(obj_t, -t * ray), _translated(marker_t, -t * ray), float(t)
 
 
 def choose_reprojection_limit(reprojection_errors, position_errors, angle_errors_deg, plain_view,

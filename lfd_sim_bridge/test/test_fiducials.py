@@ -151,7 +151,7 @@ def test_reprojection_limit_is_chosen_from_pose_errors_in_plain_view():
 
 def test_objects_in_plain_view_over_the_workspace_are_reported_not_dropped():
     """A grid of block poses across the table (the configuration of issue 14 included): with the
-    bridge's limit every block is detected within 1 cm; a marker dropped for its reprojection error
+    bridge's limit and support constraint every block is detected within 1 cm; a marker dropped for its reprojection error
     is still reported (the bridge publishes those on /fiducials/rejected)."""
     from lfd_sim_bridge.fiducials import DEFAULT_MAX_REPROJECTION_ERROR
     from lfd_sim_bridge.scene import check_configuration
@@ -172,7 +172,7 @@ def test_objects_in_plain_view_over_the_workspace_are_reported_not_dropped():
             sim.step(24)
             rgb, K, cam = sim.render_head_camera()
             dropped = []
-            dets = det.detect(rgb, cam, rejected=dropped)
+            dets = det.detect(rgb, cam, rejected=dropped, torso_in_world=sim.torso_pose_world())   # (as the bridge)
             assert dropped == [], (cfg, [(d.object_id, d.reprojection_error) for d in dropped])   # nothing in view dropped
             errors = _errors(sim, dets)
             assert all(pos <= 0.010 for pos, _ in errors.values()), (cfg, errors)
@@ -214,3 +214,72 @@ def test_a_partly_hidden_marker_does_not_flip_to_the_wrong_ippe_solution():
     d, accepted = run(DEFAULT_AMBIGUITY_RATIO)
     assert not accepted and d.reprojection_error > DEFAULT_MAX_REPROJECTION_ERROR   # (goes to /fiducials/rejected)
     assert np.degrees(quat_angle(d.pose[3:], truth[3:])) < 10
+
+
+WB_K = np.array([[738.644049, 0.0, 320.0], [0.0, 738.644049, 239.5], [0.0, 0.0, 1.0]])
+WB_CAM = np.array([0.18076, 0.050514, 0.403647, 0.743106, -0.577204, 0.20769, -0.267383])   # head camera in the torso frame
+WB_TORSO = np.array([-0.05, 0.0, 0.990675, 0.0, 0.0, 0.0, 1.0])                              # the torso in the world
+
+
+@pytest.mark.parametrize("case, marker, truth, corners, before_mm", [
+    # plain view: the small marker on the holder's front face at the grid's far edge, 13 mm too deep
+    ("grid whiteboard, holder at (0.64, 0.40) yaw -20 (world)", 10, [0.69, 0.40, -0.198175, 0.0, 0.0, -0.173648, 0.984808],
+     [[103.7944, 177.4942], [126.785, 190.2872], [132.7512, 211.5046], [110.4111, 198.6677]], 13),
+    # the teacher's arm over a corner of the checkbox's marker on the whiteboard (teacher seed 1, frame 61)
+    ("teacher whiteboard seed 1 frame 61, checkbox_male", 12, [0.77, 0.06, -0.227675, 0.0, 0.0, 0.0, 1.0],
+     [[371.2873, 179.1698], [402.4082, 184.9205], [399.0305, 209.9013], [364.3957, 203.4717]], 29),
+])
+def test_a_detection_inside_its_support_is_moved_back_along_the_viewing_ray(case, marker, truth, corners, before_mm):
+    """Two of the 9 wrong detections the reprojection limit and the ambiguity ratio accepted
+    (benchmarks/bench_fiducial_limit.py; measured corners): both off along the viewing ray, the
+    object sunk into the table / whiteboard. With the torso's pose (the support constraint) the
+    pose is moved back onto its support and is within 3 mm; without it, as before."""
+    from lfd_sim_bridge.fiducials import DEFAULT_MAX_REPROJECTION_ERROR
+
+    det = FiducialDetector.for_scene(load_scene("whiteboard"), WB_K, max_reprojection_error=DEFAULT_MAX_REPROJECTION_ERROR)
+    truth, corners = np.array(truth), np.array(corners)
+    old, accepted = det.estimate(corners, marker, WB_CAM)
+    assert accepted and old.support_correction == 0.0
+    assert np.linalg.norm(old.pose[:3] - truth[:3]) == pytest.approx(before_mm / 1000, abs=0.001)
+    det.reset()
+    d, accepted = det.estimate(corners, marker, WB_CAM, WB_TORSO)
+    assert accepted and d.reprojection_error == old.reprojection_error
+    assert np.linalg.norm(d.pose[:3] - truth[:3]) < 0.003, (case, d.pose, truth)
+    assert d.support_correction == pytest.approx(np.linalg.norm(d.pose[:3] - old.pose[:3]))
+    ray = old.marker_pose[:3] - WB_CAM[:3]
+    moved = d.pose[:3] - old.pose[:3]
+    assert moved @ ray < 0 and np.linalg.norm(np.cross(moved, ray)) < 1e-9   # along the ray, toward the camera
+    assert np.allclose(d.marker_pose[:3] - old.marker_pose[:3], moved) and np.allclose(d.pose[3:], old.pose[3:])
+
+
+def test_a_detection_above_its_support_is_left_alone():
+    """An object held above the table (here: the table 10 cm lower) is not moved: the constraint
+    only says an object cannot be inside what it stands on."""
+    from lfd_sim_bridge.fiducials import Support
+
+    det = FiducialDetector.for_scene(load_scene("whiteboard"), WB_K)
+    corners = np.array([[103.7944, 177.4942], [126.785, 190.2872], [132.7512, 211.5046], [110.4111, 198.6677]])
+    free, _ = det.estimate(corners, 10, WB_CAM)
+    det.supports[10] = Support(det.supports[10].height - 0.10, det.supports[10].shape, det.supports[10].size)
+    d, _ = det.estimate(corners, 10, WB_CAM, WB_TORSO)
+    assert d.support_correction == 0.0 and np.array_equal(d.pose, free.pose)
+
+
+def test_supports_and_lowest_points_from_the_scene():
+    from lfd_sim_bridge.fiducials import Support, scene_supports
+    wb = load_scene("whiteboard")
+    sup = scene_supports(wb)
+    assert sup[10].height == wb.table.height                          # the holder stands on the table
+    assert sup[12].height == pytest.approx(wb.object("whiteboard").top_z)   # a checkbox lies on the whiteboard
+    holder = wb.object("marker_holder")
+    assert sup[10].lowest(holder.pose) == pytest.approx(wb.table.height)    # resting: its bottom on the table
+    box = Support(0.0, "box", (0.04, 0.04, 0.02))
+    tilt = np.array([0, 0, 0, np.sin(np.pi / 4 / 2), 0, 0, np.cos(np.pi / 4 / 2)])   # 45 deg about x
+    assert box.lowest(np.array([0, 0, 1.0, 0, 0, np.sin(0.35), np.cos(0.35)])) == pytest.approx(0.99)
+    assert box.lowest(np.r_[0, 0, 1.0, tilt[3:]]) == pytest.approx(1.0 - (0.02 + 0.01) / np.sqrt(2))
+    cyl = Support(0.0, "cylinder", (0.012, 0.15))
+    assert cyl.lowest(np.r_[0, 0, 1.0, tilt[3:]]) == pytest.approx(1.0 - (0.075 + 0.012) / np.sqrt(2))
+    leg = Support(0.0, "leg", (0.05, 0.40, 0.008, 0.03))
+    assert leg.lowest(np.array([0, 0, 1.0, 0, 0, 0, 1])) == pytest.approx(1.0 - 0.20 - 0.03)   # on its screw's tip
+    side = np.array([0, 0, 1.0, np.sin(np.pi / 4), 0, 0, np.cos(np.pi / 4)])                     # lying on its side
+    assert leg.lowest(side) == pytest.approx(1.0 - 0.025)
