@@ -101,8 +101,9 @@ def write_marker_textures(directory: str | Path, ids: Iterable[int] = range(50),
 # (plain view and during teacher demonstrations) and dropped 13 of the 24 bad ones (markers partly
 # hidden by an arm, 11-99 mm off; the 11 kept were off by up to 62 mm and 112 deg); with
 # DEFAULT_AMBIGUITY_RATIO 3 (was 1.6) it drops 15 and keeps 9, off by 11-29 mm and <= 4 deg, still
-# all 1183 good ones. The earlier 0.3 px dropped valid detections in plain view (0.33-0.46 px around
-# the red block at (0.63, 0.23), yaw 15 deg).
+# all 1183 good ones; the support constraint (module docstring) brings those 9 within 2.5 mm. The
+# earlier 0.3 px dropped valid detections in plain view (0.33-0.46 px around the red block at
+# (0.63, 0.23), yaw 15 deg).
 DEFAULT_MAX_REPROJECTION_ERROR = 0.7
 
 # IPPE's two solutions for one square: below this ratio of their reprojection errors the pose is
