@@ -579,13 +579,37 @@ def test_a_bag_that_cannot_be_written_stops_the_recording_at_once(ros_node, tmp_
     assert sum(1 for m in msgs if m[0] == "/joint_states") > 10   # what fit on the disk is kept, readable
 
 
+OWNER = """
+import sys, rclpy
+from std_msgs.msg import String
+from rclpy.qos import DurabilityPolicy, QoSProfile
+rclpy.init()
+node = rclpy.create_node("killed_owner")
+node.create_publisher(String, sys.argv[1], QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+print("ready", flush=True)
+while True:
+    rclpy.spin_once(node, timeout_sec=0.1)
+"""
+# Fast DDS forgets a participant that stopped announcing itself after its lease (20 s by default);
+# the owner process of the test announces a 1 s lease, so its SIGKILL is seen within seconds
+SHORT_LEASE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="short_lease" is_default_profile="true"><rtps><builtin><discovery_config>
+    <leaseDuration><sec>1</sec></leaseDuration><leaseAnnouncement><nanosec>250000000</nanosec></leaseAnnouncement>
+  </discovery_config></builtin></rtps></participant>
+</profiles>
+"""
+
+
 def test_a_recording_whose_owner_left_the_graph_is_closed_marked_interrupted(ros_node, start_node, tmp_path):
-    """The recording's owner holds a publisher on its owner topic; when it goes (its process died:
-    here the publisher is destroyed, as the graph shows a dead node) the recorder closes the bag
-    itself after owner_timeout, complete with its demonstration, marked interrupted (`lfd bag
-    check` fails it), and is idle again. A recording whose owner never showed itself is closed by
-    an operator with /lfd/recorder/close_orphaned, which is refused while an owner is in the graph."""
+    """The recording's owner holds a publisher on its owner topic; when its process is SIGKILLed
+    (its node leaves the graph once its DDS lease runs out) the recorder closes the bag itself
+    after owner_timeout, complete with its demonstration, marked interrupted (`lfd bag check`
+    fails it), and is idle again. A recording whose owner never showed itself is closed by an
+    operator with /lfd/recorder/close_orphaned, which is refused while an owner is in the graph."""
     import json
+    import subprocess
+    import sys
 
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from std_msgs.msg import String
@@ -605,21 +629,26 @@ def test_a_recording_whose_owner_left_the_graph_is_closed_marked_interrupted(ros
     stop = ros_node.create_client(StopRecording, "/lfd/stop_recording")
     close = ros_node.create_client(Trigger, "/lfd/recorder/close_orphaned")
     _ready(ros_node, start, stop, close)
-    me = f"/{ros_node.get_name()}"
+    me = "/killed_owner"
+    (tmp_path / "lease.xml").write_text(SHORT_LEASE)
     robot = FakeRobot(ros_node)
+    owner = None
     try:
         spin_until(ros_node, None, 0.5)
         r = call_service(ros_node, start, StartRecording.Request(task_name="pick_and_place", demo_id="orphan"), 10)
         assert r.success, r.message
-        owner = ros_node.create_publisher(String, recording_owner_topic(token_digest(r.recording_token)),
-                                          QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        owner = subprocess.Popen([sys.executable, "-c", OWNER, recording_owner_topic(token_digest(r.recording_token))],
+                                 stdout=subprocess.PIPE, text=True, env=dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(
+                                     tmp_path / "lease.xml")))
+        assert owner.stdout.readline().strip() == "ready"
         assert spin_until(ros_node, lambda: status and status[-1].get("owner") == me, 15), status[-1:]
         res = call_service(ros_node, close, Trigger.Request(), 10)   # the owner is there: not an orphan
         assert not res.success and f"'orphan' is not orphaned: its owner {me} is in the graph" in res.message, res.message
         spin_until(ros_node, None, 1.0)
         assert status[-1].get("state") == "recording" and "closing" not in status[-1]
-        ros_node.destroy_publisher(owner)          # the owner dies
-        assert spin_until(ros_node, lambda: status and status[-1] == {"state": "idle"}, 30), status[-3:]
+        owner.kill()                               # the owner dies: SIGKILL
+        owner.wait()
+        assert spin_until(ros_node, lambda: status and status[-1] == {"state": "idle"}, 60), status[-3:]
         assert any(f"its owner ({me}) left the graph" in x.get("closing", "") for x in status), status
         res = call_service(ros_node, stop, StopRecording.Request(recording_token=r.recording_token), 10)
         assert not res.success and res.message == "not recording", res.message   # (closed already)
@@ -634,6 +663,9 @@ def test_a_recording_whose_owner_left_the_graph_is_closed_marked_interrupted(ros
         assert spin_until(ros_node, lambda: status[-1] == {"state": "idle"}, 10)
     finally:
         robot.stop()
+        if owner is not None and owner.poll() is None:
+            owner.kill()
+            owner.wait()
     for bag, why in ((r.bag_path, f"its owner ({me}) left the graph without stopping it"),
                      (r2.bag_path, "closed by an operator (/lfd/recorder/close_orphaned): its owner never showed itself")):
         custom = bags.bag_custom_data(bag)
