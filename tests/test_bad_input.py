@@ -564,14 +564,18 @@ def _processes_in(folder: pathlib.Path) -> dict[int, str]:
     return out
 
 
-def _terminate_and_reap(proc: subprocess.Popen, folder: pathlib.Path) -> tuple[str, dict[int, str]]:
-    """SIGTERM ``proc`` (an lfd command whose nodes run in ``folder``), wait for it; returns its
-    stderr and the processes still running in ``folder`` 5 s after it ended (a node reparented to
-    init may still be ending). Whatever is left is SIGKILLed, so no test leaves one for the next."""
+def _terminate_and_reap(proc: subprocess.Popen, folder: pathlib.Path, how: str = "sigterm") -> tuple[str, dict[int, str]]:
+    """SIGTERM ``proc`` (an lfd command whose nodes run in ``folder``; ``how`` "ctrl-c": SIGINT to
+    its process group, as a terminal sends it), wait for it; returns its stderr and the processes
+    still running in ``folder`` 5 s after it ended (a node reparented to init may still be ending).
+    Whatever is left is SIGKILLed, so no test leaves one for the next."""
     survivors: dict[int, str] = {}
     err = ""
     try:
-        proc.send_signal(signal.SIGTERM)
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)   # (each node: SIGINT, SIGKILL after 10 s)
         t_exit = time.monotonic()
         survivors = _processes_in(folder)
@@ -633,12 +637,13 @@ def test_sigterm_stops_lfd_demo_and_every_node_it_started(tmp_path, when):
 
 
 @pytest.mark.integration
-def test_sigterm_during_lfd_record_stops_its_nodes_and_keeps_the_bag(tmp_path):
-    """`kill PID` while `lfd record` records: it stops the robot and its recording (with its token)
-    on the way out, so the bag recorded so far is complete (no `lfd bag repair`), with its
-    demonstration, and marked interrupted (`lfd bag check` fails it); its sim bridge and recorder
-    (started in sessions of their own, in lfd's working folder) are stopped, one line 'lfd record:
-    terminated' last, status 143."""
+@pytest.mark.parametrize("how", ["sigterm", "ctrl-c"])
+def test_sigterm_during_lfd_record_stops_its_nodes_and_keeps_the_bag(tmp_path, how):
+    """`kill PID` (or Ctrl-C) while `lfd record` records: it stops the robot and its recording
+    (with its token) on the way out, so the bag recorded so far is complete (no `lfd bag repair`),
+    with its demonstration, and marked interrupted (`lfd bag check` fails it); its sim bridge and
+    recorder (started in sessions of their own, in lfd's working folder) are stopped, one line 'lfd
+    record: terminated' (143; Ctrl-C: 'interrupted', 130) last."""
     cfg = tmp_path / "configs.yaml"
     cfg.write_text("scene: pick_and_place\nconfigurations:\n"
                    "  - red_block: {position: [0.58, 0.27]}\n    green_block: {position: [0.68, 0.00]}\n")
@@ -662,10 +667,11 @@ def test_sigterm_during_lfd_record_stops_its_nodes_and_keeps_the_bag(tmp_path):
     except BaseException:
         _reap(proc, work)
         raise
-    err, survivors = _terminate_and_reap(proc, work)
+    err, survivors = _terminate_and_reap(proc, work, how)
     assert not survivors, f"node processes left running: {sorted(survivors.values())}"
     lines = [x for x in err.splitlines() if x.strip()]
-    assert proc.returncode == 143 and lines and lines[-1] == "lfd record: terminated", err
+    status, word = (143, "terminated") if how == "sigterm" else (130, "interrupted")
+    assert proc.returncode == status and lines and lines[-1] == f"lfd record: {word}", err
     assert "Traceback" not in err, err
     from lfd_data import bags
 
@@ -673,7 +679,7 @@ def test_sigterm_during_lfd_record_stops_its_nodes_and_keeps_the_bag(tmp_path):
 
     custom = bags.bag_custom_data(out / "pp_01")
     assert custom[bags.STATE_KEY] == bags.STATE_COMPLETE, custom   # closed by the recorder: nothing to repair
-    assert custom[bags.INTERRUPTED_KEY] == "lfd record was terminated during the teacher's run; the demonstration ends there"
+    assert custom[bags.INTERRUPTED_KEY] == f"lfd record was {word} during the teacher's run; the demonstration ends there"
     assert "pp_01: recorded 'pp_01'" in err and "marked interrupted" in err, err
     assert bag_cli.check([out / "pp_01"]) == 1   # (interrupted)
     d = bags.read_demonstration(out / "pp_01")
