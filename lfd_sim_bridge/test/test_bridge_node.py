@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from harness import call_service
+from harness import call_service, spin_until
 
 pytestmark = pytest.mark.integration
 S = 1_000_000_000
@@ -177,7 +177,9 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     ros_node.create_subscription(UInt8, "/lfd/active_arm", arms.append, 50)
     call_service(ros_node, reset, ResetScene.Request(), 10)
     fut = teach.call_async(RunTeacher.Request(task_name="pick_and_place", seed=2))
-    _collect(ros_node, 1.5, None)
+    # until the teacher moves (it publishes its arm then; planning takes longer on a loaded machine)
+    assert spin_until(ros_node, lambda: arms or fut.done(), 60) and not fut.done(), fut.done() and fut.result().message
+    _collect(ros_node, 0.5, None)
     assert call_service(ros_node, halt, Trigger.Request(), 10).success
     rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
     assert fut.done(), "the teacher did not end when stopped"   # (a whole demonstration takes about 15 s)
