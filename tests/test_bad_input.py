@@ -492,6 +492,67 @@ def test_lfd_record_stops_waiting_when_a_node_dies(ros_node):
         _call(ros_node, NeverAnswers(), None, timeout=0.2, watch=lambda: None)
 
 
+def test_lfd_record_interrupted_stops_its_recording_with_its_token(ros_node, tmp_path):
+    """What `lfd record` does on Ctrl-C / SIGTERM while it records (record_cli._stop_on_interrupt),
+    against fake services: during the teacher's run it halts the robot, stops the recording with
+    its token and marks the closed bag interrupted; after the teacher's run the bag is complete and
+    not marked; a start whose answer was still on its way is waited for and its recording stopped;
+    an unanswered start is said, with how to close what it may have started."""
+    import shutil
+
+    from rclpy.task import Future
+
+    from lfd_data import DataError, bags
+    from lfd_msgs.srv import StartRecording, StopRecording
+
+    from lfd_sim_bridge.record_cli import _stop_on_interrupt
+
+    class Fake:
+        def __init__(self, name, answer):
+            self.srv_name, self.answer, self.requests = name, answer, []
+
+        def wait_for_service(self, timeout_sec):
+            return True
+
+        def call_async(self, request):
+            self.requests.append(request)
+            fut = Future()
+            fut.set_result(self.answer(request))
+            return fut
+
+    def stop_answer(request):
+        return StopRecording.Response(success=request.recording_token == "tok", bag_path=str(bag),
+                                      message="recorded 'pp_01': 12 steps" if request.recording_token == "tok" else "refused")
+
+    from std_srvs.srv import Trigger
+
+    for during in (True, False):
+        bag = tmp_path / str(during) / "pp_01"
+        bag.parent.mkdir()
+        shutil.copytree(PP / "pp_01", bag)
+        halt, stop = Fake("/lfd/stop", lambda r: Trigger.Response(success=True)), Fake("/lfd/stop_recording", stop_answer)
+        said = _stop_on_interrupt(ros_node, {"token": "tok", "demo_id": "pp_01", "teacher": during}, halt, stop, "terminated")
+        assert [r.recording_token for r in stop.requests] == ["tok"] and len(halt.requests) == int(during)
+        custom = bags.bag_custom_data(bag)
+        if during:
+            assert said == ("pp_01: recorded 'pp_01': 12 steps; marked interrupted (lfd record was terminated during the "
+                            "teacher's run; the demonstration ends there)"), said
+            assert custom[bags.INTERRUPTED_KEY] == "lfd record was terminated during the teacher's run; the demonstration ends there"
+        else:
+            assert said.startswith("pp_01: the teacher had finished; the bag is complete") and bags.INTERRUPTED_KEY not in custom
+    answered = Future()
+    answered.set_result(StartRecording.Response(success=True, recording_token="tok", bag_path=str(bag)))
+    stop = Fake("/lfd/stop_recording", stop_answer)
+    said = _stop_on_interrupt(ros_node, {"start": answered, "demo_id": "pp_01"}, None, stop, "interrupted")
+    assert [r.recording_token for r in stop.requests] == ["tok"] and said.startswith("pp_01: the teacher had finished"), said
+    said = _stop_on_interrupt(ros_node, {"start": Future(), "demo_id": "pp_01"}, None, None, "interrupted", start_wait=0.3)
+    assert said.startswith("the start of a recording was not answered") and "/lfd/recorder/close_orphaned" in said, said
+    assert _stop_on_interrupt(ros_node, {"demo_id": "pp_01"}, None, None, "interrupted") == ""   # (its start was refused)
+    (bag / "metadata.yaml").write_text((bag / "metadata.yaml").read_text().replace("lfd.state: complete", "lfd.state: recording"))
+    with pytest.raises(DataError, match="is still being recorded"):
+        bags.mark_interrupted(bag, "x")
+
+
 @pytest.mark.parametrize("command, how", [("learn", "ctrl-c"), ("learn", "sigterm"), ("segment", "sigterm")])
 def test_ctrl_c_during_lfd_learn_says_interrupted_and_writes_nothing(tmp_path, command, how):
     """Ctrl-C (SIGINT to the command's process group, as a terminal sends it) while `lfd learn`

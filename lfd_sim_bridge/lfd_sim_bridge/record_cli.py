@@ -188,22 +188,23 @@ def _wait_future(node, fut, timeout: float):
     return fut.result() if fut.done() else None
 
 
-def _stop_on_interrupt(node, held: dict, halt, stop_rec, how: str, watch=None) -> str:
+def _stop_on_interrupt(node, held: dict, halt, stop_rec, how: str, watch=None, start_wait: float = 10.0) -> str:
     """Ctrl-C / SIGTERM (``how``: 'interrupted' / 'terminated') while this command records: stop
     the robot and the recording with its token, so the bag is complete (no `lfd bag repair`);
     one cut short during the teacher's run is marked ``lfd.interrupted``. ``held``: the token and
     bag path of the recording it holds, the start or stop request still in flight, whether the
-    teacher runs. Returns what became of the bag (one line; empty when nothing was recording)."""
+    teacher runs; ``start_wait``: how long a start's answer is waited for. Returns what became of
+    the bag (one line; empty when nothing was recording)."""
     from lfd_data import DataError, bags
     from lfd_msgs.srv import StopRecording
     from std_srvs.srv import Trigger
 
     start = held.get("start")
     if start is not None and not held.get("token"):   # the start was asked: its answer may still come
-        r = _wait_future(node, start, 10.0)
+        r = _wait_future(node, start, start_wait)
         if r is None:
-            return ("the start of a recording had not been answered; if the recorder started it, it closes it "
-                    "once this command has left the graph")
+            return ("the start of a recording was not answered; a recording it started has no owner: close it with "
+                    "`ros2 service call /lfd/recorder/close_orphaned std_srvs/srv/Trigger`")
         if r.success:
             held.update(token=r.recording_token, bag=r.bag_path, demo_id=held.get("demo_id"))
     token = held.get("token")
@@ -217,9 +218,12 @@ def _stop_on_interrupt(node, held: dict, halt, stop_rec, how: str, watch=None) -
         s = _wait_future(node, stop, 60.0) if stop is not None else \
             _call(node, stop_rec, StopRecording.Request(recording_token=token), 60, watch)
     except (RuntimeError, DataError) as exc:
-        return f"{demo_id}: could not stop its recording ({exc}); the recorder closes it once this command has left the graph"
-    if s is None:
-        return f"{demo_id}: the recorder did not answer the stop; it closes the recording once this command has left the graph"
+        s, why = None, f"could not stop its recording ({exc})"
+    else:
+        why = "the recorder did not answer the stop"
+    if s is None:   # (the recorder closes it when this command's node has left the graph)
+        return (f"{demo_id}: {why}; the recorder closes the recording once this command has left the graph "
+                f"(else: /lfd/recorder/close_orphaned)")
     if not s.success:
         return f"{demo_id}: {s.message}"
     if not during:
