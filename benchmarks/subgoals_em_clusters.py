@@ -33,8 +33,9 @@ from lfd_segmentation.subgoals.experiment import DEFAULT_SCALE, collect_subgoals
 from lfd_segmentation.subgoals.options import termination_sets_from_clusters
 
 
-def repeat_data(cfg, r: int, cache: str | None):
-    """The samples and E-M seeds of repeat r, as experiment.run_repeat draws them."""
+def repeat_data(cfg, r: int, cache: str | None, return_rng: bool = False):
+    """The samples and E-M seeds of repeat r, as experiment.run_repeat draws them (and the
+    stream, where run_repeat goes on to draw the gestation and novel tasks)."""
     path = os.path.join(cache, f"samples_seed{cfg.seed}_r{r}.npz") if cache else None
     rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), int(r)]))
     if path and os.path.exists(path):
@@ -48,7 +49,7 @@ def repeat_data(cfg, r: int, cache: str | None):
             np.savez(path, samples=samples, state=json.dumps(rng.bit_generator.state))
     _igmm_seed = int(rng.integers(2 ** 31))
     em_seeds = {int(k): int(rng.integers(2 ** 31)) for k in cfg.em_k}
-    return samples, em_seeds
+    return (samples, em_seeds, rng) if return_rng else (samples, em_seeds)
 
 
 def score(X, z, labels, sets) -> dict:

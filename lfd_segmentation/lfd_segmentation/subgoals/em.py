@@ -48,6 +48,7 @@ class EmResult:
 def fit_em(X: np.ndarray, k: int, restarts: int = 10, seed: int = 0, max_iter: int = 200, tol: float = 1e-3,
            reg_covar: float = 1e-6, init: str = "random_from_data") -> EmResult:
     from sklearn.mixture import GaussianMixture
+    from threadpoolctl import threadpool_limits
 
     X = np.asarray(X, float)
     if X.ndim != 2:
@@ -62,8 +63,10 @@ def fit_em(X: np.ndarray, k: int, restarts: int = 10, seed: int = 0, max_iter: i
         raise ValueError("E-M data contain NaN or infinite values")
     gm = GaussianMixture(n_components=int(k), covariance_type="full", n_init=int(restarts), max_iter=max_iter,
                          tol=tol, reg_covar=reg_covar, init_params=init, random_state=int(seed) % (2 ** 32))
-    gm.fit(X)
-    labels = gm.predict(X).astype(np.int64)
+    with threadpool_limits(1):   # 6 x 6 matrices: BLAS threads only spin (on 2 busy cores 20x the CPU, 20x the wall)
+        gm.fit(X)
+        labels = gm.predict(X).astype(np.int64)
+        ll = float(gm.score(X) * X.shape[0])
     return EmResult(labels=labels, means=gm.means_.copy(), covariances=gm.covariances_.copy(),
-                    weights=gm.weights_.copy(), log_likelihood=float(gm.score(X) * X.shape[0]),
+                    weights=gm.weights_.copy(), log_likelihood=ll,
                     restarts=int(restarts), seed=int(seed))
