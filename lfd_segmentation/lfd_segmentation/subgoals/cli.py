@@ -3,10 +3,11 @@
 Writes DIR/fig3_2_igmm_clusters.png, fig3_3a_agents.png, fig3_3b_em_k.png, table.md,
 results.json and steps.npz. ``--scale default`` (100 novel tasks x 10 episodes x 5 repeats, IGMM
 4 chains x (250 + 250) sweeps; 1271 s wall measured for seed 0 with ``--jobs 1`` at load 2-7 on 2
-shared cores, an estimated 12-15 min unloaded, 7-8 min with ``--jobs 2``) or ``--scale thesis``
-(1,000 x 10 x 10, one IGMM chain of 10,000 + 10,000: an estimated 8 min per repeat, 80-85 min
-with ``--jobs 1``); every setting can be overridden. ``--jobs N`` runs the repeats in N worker
-processes with the same results as one process. ``--igmm-all-clusters`` makes every IGMM cluster
+shared cores before E-M ran single-threaded, an estimated 10 min unloaded, 5-6 min with
+``--jobs 2``) or ``--scale thesis`` (1,000 x 10 x 10, one IGMM chain of 10,000 + 10,000: an
+estimated 7-8 min per repeat, 70-83 min with ``--jobs 1``, about 40 with ``--jobs 2``); every
+setting can be overridden. ``--jobs N`` runs the repeats in N worker processes with the same
+results as one process. ``--em-init kmeans`` gives the E-M restarts' old k-means starts (em.py). ``--igmm-all-clusters`` makes every IGMM cluster
 an option, as the thesis does (``options.option_sets_from_clusters``).
 """
 from __future__ import annotations

@@ -89,9 +89,12 @@ THESIS_SCALE = ExperimentConfig()
 # The default scale: 100 novel tasks (thesis 1,000), 5 repeats (10), IGMM 4 chains x (250 + 250)
 # sweeps (one chain of 10,000 + 10,000), the highest-joint sample of the four kept: a single chain
 # can keep a light's cluster split for thousands of sweeps. Measured with seed 0: 1271 s wall at
-# load 2-7 on 2 shared cores (--jobs 1); per repeat, measured part by part: about 30 CPU-s IGMM,
-# 50 E-M (5 fits), 40 gestation (7 option sets), 10 evaluation, 22 subgoal collection (one episode
-# per task); so an estimated 12-15 min unloaded, 7-8 with --jobs 2.
+# load 2-7 on 2 shared cores (--jobs 1, before E-M ran single-threaded); per repeat, measured part
+# by part: about 30 CPU-s IGMM, 8 E-M (5 fits single-threaded; 50 with 2 BLAS threads spinning),
+# 40 gestation (7 option sets), 10 evaluation, 22 subgoal collection (one episode per task); so an
+# estimated 10 min unloaded, 5-6 with --jobs 2. Thesis scale: per repeat IGMM 20,000 sweeps
+# (260-340 CPU-s), evaluation 90, the rest as here: 420-500 CPU-s, 70-83 min for 10 repeats with
+# --jobs 1, about 40 with --jobs 2 on 2 free cores.
 DEFAULT_SCALE = dataclasses.replace(THESIS_SCALE, novel_tasks=100, repeats=5, igmm_chains=4, igmm_burn_in=250,
                                     igmm_samples=250)
 
