@@ -16,9 +16,10 @@ and E-M started there stays there. With K = 4 (seed 0) that happened in 2 of 5 r
 fit's log likelihood was -153,230 (repeat 1) and -152,957 (repeat 3), 19,000 nats below the
 light-structured optimum that random-point starts reach (-134,202 and -133,962; E-M started from
 the true lights converges to the same), and its four termination sets each held 88-92 % of all
-samples, so E-M (4) options were no better than none. Random-point starts found the lights'
-clusters for every K = 2..6 tried (``benchmarks/subgoals_em_clusters.py``). ``init="kmeans"``
-gives the old behaviour.
+samples, so E-M (4) options were no better than none (3771 +- 704 steps against 972 +- 96 now;
+README). Random-point starts reach, within 20 nats or above, the fit of E-M started from the true
+lights for every K = 2..6 in all 5 repeats (``benchmarks/subgoals_em_clusters.py``).
+``init="kmeans"`` gives the old behaviour.
 """
 from __future__ import annotations
 
