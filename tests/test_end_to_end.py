@@ -309,19 +309,19 @@ def test_user_configurations_report_unreachable_ones_as_such(demo_run, tmp_path)
 
 def test_lfd_demo_whiteboard_draws_the_x_in_the_three_novel_configurations(tmp_path):
     """`lfd demo --task whiteboard` (thesis Ch. 4.5.3): learned from the shipped whiteboard bags with
-    the task's MNIW setting on top of the defaults (K = 100 I fixed, nu = d + 2: the shared defaults
-    alone give 0 / 3, issue 11), passed to learning_node as ROS parameters, and
-    replayed with Algorithm 4 in 3 novel configurations: an X in the "robot" box and no mark in the
-    others, judged from the simulator's ground truth of the pen."""
-    # a short learn (4 chains x 500 sweeps: 87 s against ~190 s for the thesis' 10 x 1000, measured 3 / 3 with
-    # seed 0); `lfd demo --task whiteboard` itself learns with 10 x 1000
+    the BP-AR-HMM defaults that every task uses (no setting of its own, issue 11: the X's DMP starts
+    mid-motion; it is learned from the sample before its segment and planned with its exemplar's start
+    velocity), and replayed with Algorithm 4 in 3 novel configurations: an X in the "robot" box and
+    no mark in the others, judged from the simulator's ground truth of the pen."""
+    # a short learn (4 chains x 500 sweeps against the thesis' 10 x 1000); `lfd demo --task whiteboard`
+    # itself learns with 10 x 1000
     proc = subprocess.run([str(ROOT / ".venv" / "bin" / "lfd"), "demo", "--task", "whiteboard", "--chains", "4",
                            "--iterations", "500", "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=900, env=_own_domain())
     print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["task"] == "whiteboard" and report["trials_total"] == 3
-    assert report["segmentation_settings"] == {"k_precision": 100.0, "resample_k_precision": False, "nu_offset": 2.0}
+    assert report["segmentation_settings"] == {}                   # the defaults, as for every task
     failed = [(t["configuration"], t["detail"]) for t in report["trials"] if not t["success"]]
     assert report["successes"] == 3, failed
     for t in report["trials"]:

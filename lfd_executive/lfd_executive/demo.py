@@ -47,24 +47,18 @@ TASKS = {
     # ground_truth_hz 10 (default: the fiducial rate, 5 Hz): the trials are judged on /fiducials/ground_truth,
     # and a pen stroke of the X (about 1 s on the board) then has about 10 samples instead of 5.
     # The fiducials the robot sees (ArUco detection on rendered images) stay at their 5 Hz.
-    # segmentation: still the MNIW prior adjusted for these simulated demonstrations (thesis Ch. 4.5), on top
-    # of the defaults (which already centre A on the identity): column precision fixed at 100 and
-    # nu = d + 2. With the shared defaults alone the X's segment starts one step earlier, while the carry
-    # still moves (issue 11 notes): planned from rest 0 / 3; planned with the exemplar's start velocity
-    # (replay.py, "Start state") 2 / 3 at seeds 0 and 1: in the third configuration the X starts 1 cm
-    # from its exemplar's start (the step between the carry's last sample and the X's first is in no
-    # segment) and that offset, which decays only with the phase, puts the first stroke partly outside
-    # the box. Learning each DMP from the sample before its segment (VAR(1): a label explains the step
-    # into its sample) gave 3 / 3 at seeds 0-2 but dropped the red block in pick-and-place (seeds 1, 2:
-    # the carry then starts while the gripper still closes, and the gripper, planned from rest, opens
-    # 5 mm: DmpParameters / PlanDmp carry no gripper start velocity). With this setting the X starts at
-    # 2 mm per step at seeds 0 and 2: 3 / 3 each (measured again with the start velocity: 3 / 3 each),
-    # but at seed 1 as early as with the defaults: 0 / 3 from rest and 0 / 3 with the start velocity
-    # (the first stroke touches down before the box, as in the defaults' third configuration).
-    # Issue 11 asks for one setting for every task: not reached yet for the whiteboard.
+    # segmentation: the BP-AR-HMM defaults, as for every task (issue 11). The X's segment starts while the
+    # carry to the board still moves (9-10 mm per step): its DMP is learned from the sample before its
+    # first label (learning.model_from_segmentation; a VAR(1) label explains the step into its sample) and
+    # planned with the exemplar's start velocity (replay.py, "Start state"). The same cut makes
+    # pick-and-place's carry start while the grasp still closes, which is why the gripper's start rate is
+    # planned too (DmpParameters.demo_start_gripper_velocity): from rest it opened 4.9 mm and the block fell.
+    # Before (cut at the first label, planned from rest) the first pen-down fell 2.5-3 mm short of the
+    # board: 0 / 3, which a whiteboard-only MNIW setting (k_precision=100 resample_k_precision=false
+    # nu_offset=2) had hidden at seeds 0 and 2 only. Measured with the defaults (lfd demo, 10 x 1000): 3 / 3 at
+    # seeds 0, 1 and 2; pick-and-place 5 / 5 at seeds 0, 1 and 2 (bags/README.md).
     "whiteboard": {"bags": "bags/whiteboard", "scene": "whiteboard", "configurations": DATA / "whiteboard_novel.yaml",
-                   "bridge": {"ground_truth_hz": 10.0},
-                   "segmentation": {"k_precision": 100.0, "resample_k_precision": False, "nu_offset": 2.0}},
+                   "bridge": {"ground_truth_hz": 10.0}},
     # thesis Table 5.1 (Ch. 5.4): learned, replayed and judged in-process by lfd_executive.table_assembly_eval
     "table_assembly": {"bags": "bags/table_assembly", "scene": "table_assembly",
                        "configurations": DATA / "table_assembly_novel.yaml"},
@@ -89,7 +83,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="master seed of learning (reported)")
     p.add_argument("--chains", type=int, default=10)
     p.add_argument("--segmentation", action="append", default=[], metavar="NAME=VALUE",
-                   help="a BP-AR-HMM model setting for learning, repeatable (as lfd learn's); overrides the task's own")
+                   help="a BP-AR-HMM model setting for learning, repeatable (as lfd learn's); default: the same defaults for every task")
     p.add_argument("--iterations", type=int, default=1000)
     p.add_argument("--timeout", type=float, default=180.0, help="seconds per trial")
     p.add_argument("--gui", action="store_true", help="show the PyBullet GUI")
@@ -336,7 +330,7 @@ def run(args: argparse.Namespace) -> int:
         check_arguments(args, out)   # before anything runs: outputs writable, numbers in range
         scene_name, configurations = load_configurations(args.configurations or task["configurations"])
         base_scene = load_scene(scene_name or task["scene"])
-        settings = {**task.get("segmentation", {}), **parse_settings(args.segmentation)}
+        settings = parse_settings(args.segmentation)   # the same BP-AR-HMM defaults for every task
         out.mkdir(parents=True, exist_ok=True)
     except DataError as exc:
         print(f"lfd demo: {exc}", file=sys.stderr)
