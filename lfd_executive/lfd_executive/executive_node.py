@@ -328,6 +328,7 @@ class ExecutiveNode(Node):
         if not self._job.try_start():
             self.get_logger().error("cannot record a correction: the replay did not stop")
             return
+        owner = None
         try:
             model = self._model
             corrections_dir = pathlib.Path(self.get_parameter("corrections_dir").value).resolve()
@@ -342,6 +343,9 @@ class ExecutiveNode(Node):
                 self.get_logger().error(f"correction not recorded: {start.message}")
                 return
             if self.get_parameter("teacher_corrections").value:
+                # this node owns the recording while the teacher corrects (the recorder closes it,
+                # marked interrupted, if this node dies before its stop: lfd_sim_bridge.recorder_node)
+                owner = self._hold_recording(start.recording_token, bag.name)
                 taught = wait_future(self._teacher.call_async(RunTeacher.Request(task_name=task, from_current_state=True, seed=len(self.corrections),
                                                                        recording_token=start.recording_token)),
                                      300.0, "the teacher's correction")
@@ -361,7 +365,23 @@ class ExecutiveNode(Node):
         except Exception:
             self.get_logger().error(traceback.format_exc())
         finally:
+            if owner is not None:
+                self.destroy_publisher(owner)
             self._job.finish()
+
+    def _hold_recording(self, token: str, demo_id: str):
+        """A publisher on the recording's owner topic (lfd_data.checks.recording_owner_topic), held
+        while this node owns the recording, as ``lfd record`` holds one."""
+        import json
+
+        from lfd_data.checks import recording_owner_topic, token_digest
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from std_msgs.msg import String
+
+        pub = self.create_publisher(String, recording_owner_topic(token_digest(token)),
+                                    QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        pub.publish(String(data=json.dumps({"owner": self.get_name(), "pid": os.getpid(), "demo_id": demo_id})))
+        return pub
 
     def _on_relearn(self, request, response):
         """Segment everything (demonstrations + corrections) from scratch and rebuild the model."""

@@ -7,6 +7,8 @@ node that record every request, so the test sees exactly what the executive sent
 """
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from harness import call_service, spin_until
@@ -15,6 +17,7 @@ pytestmark = pytest.mark.integration
 
 
 def test_the_correction_is_taught_and_stopped_with_its_recording_token(ros_node, start_node, tmp_path):
+    from lfd_data.checks import recording_owner_topic, token_digest
     from lfd_msgs.srv import Interrupt, RunTeacher, StartRecording, StopRecording
 
     token = "5e" * 16   # what this recorder's start returns
@@ -25,8 +28,15 @@ def test_the_correction_is_taught_and_stopped_with_its_recording_token(ros_node,
         resp.success, resp.bag_path, resp.recording_token = True, req.bag_path, token
         return resp
 
+    owner_topic = recording_owner_topic(token_digest(token))
+    owners_while_taught: list[int] = []
+
     def on_teacher(req, resp):
         calls.append(("teacher", req.recording_token))
+        deadline = time.monotonic() + 10.0     # (the graph cache needs no spinning: DDS discovery fills it)
+        while ros_node.count_publishers(owner_topic) < 1 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        owners_while_taught.append(ros_node.count_publishers(owner_topic))
         resp.success, resp.message = True, "taught"
         return resp
 
@@ -54,4 +64,8 @@ def test_the_correction_is_taught_and_stopped_with_its_recording_token(ros_node,
     assert spin_until(ros_node, lambda: len(calls) >= 3, 30), (calls, exe.output()[-3000:])
     assert calls == [("start", "correction_01"), ("teacher", token), ("stop", token)], calls
     assert spin_until(ros_node, lambda: "correction recorded" in exe.output(), 10), exe.output()[-3000:]
+    # while the teacher corrects, the executive holds the recording's owner topic (the recorder closes a
+    # recording whose owner left the graph: test_recorder_node.py); it lets go once it has stopped it
+    assert owners_while_taught == [1], owners_while_taught
+    assert spin_until(ros_node, lambda: ros_node.count_publishers(owner_topic) == 0, 10)
     assert exe.alive()
