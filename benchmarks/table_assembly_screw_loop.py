@@ -14,7 +14,10 @@ three things decide whether the leg ends tight:
 2. **Which way the hand turns**: the goal's orientation (tabletop frame) against the held-out
    exemplar's start, about the tabletop's vertical: a demonstrated half turn is ~180 deg, so a goal
    of another demonstration lands either side of 180 deg and the plan turns clockwise (screwing in)
-   or counter-clockwise (out) depending on the grasp's yaw in each demonstration.
+   or counter-clockwise (out) depending on the grasp's yaw in each demonstration, if it takes the
+   shortest way (the DMPs' goal chart; since the twist chart serves every rotation over a quarter
+   turn, ``lfd_executive.dmp.MULTI_TURN_ANGLE``, a half turn's DMP keeps the demonstrated direction:
+   the figure printed is what the shortest way would do).
 3. **When the loop ends**: the pause node's transition classifier C_k (final observations labelled
    with the next node, Ch. 5.3.2) on the held-out demonstration's pauses: does it say "turn again"
    while the screw is not yet tight and "stop" after the last turn?

@@ -67,10 +67,11 @@ mm of error in the strokes' height, 53 bases 1.0 mm.
 
 Multi-turn rotations (the twist chart). The goal chart above holds a rotation of less than a
 full turn, and a plan takes the shortest way to a new goal (``|e(q0)| <= pi``): a demonstration
-that turns the wrist by more than half a turn in one segment (screwing a leg in with the grasp
+that turns the wrist by more than a quarter turn in one segment (a half turn's new goal may lie
+past 180 deg; screwing a leg in with the grasp
 held, thesis Ch. 5.4.1: "the continuous twisting required to screw a piece in") would be replayed
 turning the short way, or not at all. Such a demonstration (its summed body-frame rotation
-``sum_k 2 log(conj(q_{k-1}) q_k)`` longer than pi) is learned in a chart relative to its start
+``sum_k 2 log(conj(q_{k-1}) q_k)`` longer than pi / 2) is learned in a chart relative to its start
 instead: with the twist axis ``a`` (that sum's direction, in the start's body frame), the
 relative rotation ``r(t) = conj(q0) q(t)`` is split into swing and twist, ``r = s * exp(phi a / 2)``
 with the swing's axis perpendicular to ``a`` (the swing-twist decomposition), the twist angle
@@ -82,7 +83,7 @@ direction is undetermined at every full turn, this chart is regular at every twi
 planning, the new goal's twist angle is taken from the coordinate frame's goal orientation and
 the number of turns from the demonstration: of the angles ``phi' + 2 pi k`` that give the goal's
 twist relative to the new start, the one nearest the demonstrated twist. A demonstration whose
-rotation is shorter than pi keeps the goal chart and is unchanged. Orientation DMPs with a
+rotation is shorter than pi / 2 keeps the goal chart and is unchanged. Orientation DMPs with a
 quaternion error and their goal charts: Ude, Nemec, Petric, Morimoto 2014 (ICRA, "Orientation
 in Cartesian space dynamic movement primitives"); Pastor, Righetti, Kalakrishnan, Schaal 2011
 (Humanoids, "Online movement adaptation based on previous sensor experiences"); the chart
@@ -123,7 +124,11 @@ SMOOTHING_WINDOW = 0             # samples; 0: none (recordings arrive smoothed)
 MIN_SAMPLES = 3
 DEFAULT_ANGLE_THRESHOLD = math.radians(2.0)
 DEFAULT_GRIPPER_THRESHOLD = 0.002
-MULTI_TURN_ANGLE = math.pi       # rad: a longer demonstrated rotation is learned in the twist chart
+# rad: a longer demonstrated rotation is learned in the twist chart and keeps its direction: a
+# half turn (the screwing's, ~180 deg) from another demonstration's goal lands either side of
+# 180 deg, and the goal chart took the short way, unscrewing, in 42 % of the table assembly's
+# half turns (benchmarks/table_assembly_screw_loop.py, issue 13)
+MULTI_TURN_ANGLE = math.pi / 2
 
 
 @dataclass

@@ -105,10 +105,26 @@ def _short_demo(angle, T=4.0):
     return t, np.hstack([pos, q]), 0.08 - 0.06 * s
 
 
-def test_rotation_shorter_than_pi_is_unchanged():
-    """A rotation shorter than pi keeps the goal chart: version-1 parameters and the plan that the
+@pytest.mark.parametrize("demonstrated_deg, goal_deg", [(170.0, 190.0), (178.0, 184.0), (-175.0, -186.0), (120.0, 200.0)])
+def test_a_half_turn_to_a_goal_past_180_deg_turns_the_demonstrated_way(demonstrated_deg, goal_deg):
+    """A half turn of the screwing (~180 deg) replayed to another demonstration's goal, which lies
+    past 180 deg from the new start: the goal chart would turn 360 - |goal| the other way
+    (unscrewing); the twist chart turns on the demonstrated way to the goal."""
+    t, poses, grip = screw_demo(math.radians(demonstrated_deg), T=4.0, wobble=0.0)
+    dmp = CartesianDmp.fit(t, poses, grip)
+    assert dmp.twist_axis is not None
+    goal = poses[-1].copy()
+    goal[3:] = quat_multiply(poses[0, 3:], quat_exp(np.array([0.0, 0.0, 0.5 * math.radians(goal_deg)])))
+    res = dmp.plan(poses[0], grip[0], goal, grip[-1])
+    assert res.at_goal
+    # (at_goal: within the plan's 2 deg orientation threshold)
+    assert turned(res.poses, np.array([0.0, 0.0, 1.0])) == pytest.approx(math.radians(goal_deg), abs=math.radians(2.5))
+
+
+def test_rotation_shorter_than_a_quarter_turn_is_unchanged():
+    """A rotation shorter than pi / 2 keeps the goal chart: version-1 parameters and the plan that the
     DMP gave before the twist chart existed (values pinned from that version, commit d661ece)."""
-    for angle in (1.0, math.radians(170.0)):
+    for angle in (1.0, math.radians(85.0)):
         t, poses, grip = _short_demo(angle)
         d = CartesianDmp.fit(t, poses, grip).to_dict()
         assert d["version"] == 1 and "twist_axis" not in d and "orientation_chart" not in d
