@@ -37,12 +37,13 @@ class SimRobot:
 
     def _object_poses(self) -> list[np.ndarray]:
         if self.use_fiducials:
-            from lfd_sim_bridge.fiducials import FiducialDetector
+            from lfd_sim_bridge.fiducials import DEFAULT_MAX_REPROJECTION_ERROR, FiducialDetector
 
             rgb, K, cam = self.sim.render_head_camera()
-            if self._detector is None:
-                self._detector = FiducialDetector.for_scene(self.sim.scene, K)
-            for det in self._detector.detect(rgb, cam):
+            if self._detector is None:   # as the bridge detects (its reprojection limit, the support constraint)
+                self._detector = FiducialDetector.for_scene(self.sim.scene, K,
+                                                            max_reprojection_error=DEFAULT_MAX_REPROJECTION_ERROR)
+            for det in self._detector.detect(rgb, cam, torso_in_world=self.sim.torso_pose_world()):
                 self._last[det.object_id] = np.asarray(det.pose, float)
         else:
             self._last.update(self.sim.object_poses())
