@@ -59,6 +59,9 @@ def wait_future(future, timeout: float, what: str, cancel: threading.Event | Non
 
 
 MAX_REPLAY_TIMEOUT = 24 * 3600.0   # s: the longest replay a request may ask for
+# s for the robot to accept a trajectory goal: 10 s went unanswered once at load 13 on the 2 cores
+# (lfd demo pick-and-place seed 2, one trial lost with the block already placed)
+GOAL_ANSWER_TIMEOUT = 30.0
 
 class DdsRobot:
     """The Robot of lfd_executive.replay over DDS: observation from topics, execution by action."""
@@ -130,7 +133,11 @@ class DdsRobot:
         goal = ExecuteTrajectory.Goal(arm=int(arm), trajectory=traj, gripper_positions=jp.grippers.tolist())
         if not self._execute.wait_for_server(timeout_sec=5.0):
             return False, "the robot's /lfd/execute_trajectory action is not available"
-        handle = wait_future(self._execute.send_goal_async(goal), 10.0, "sending the trajectory")
+        try:
+            handle = wait_future(self._execute.send_goal_async(goal), GOAL_ANSWER_TIMEOUT, "sending the trajectory")
+        except TimeoutError as exc:
+            self.stop()       # (a goal accepted after all must not move the arm unwatched)
+            return False, str(exc)
         if not handle.accepted:
             return False, "the robot rejected the trajectory"
         result_future = handle.get_result_async()
