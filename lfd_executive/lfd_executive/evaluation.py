@@ -95,13 +95,14 @@ def score_segmentation(seg: Segmentation, bags_by_id: dict[str, pathlib.Path]) -
     from lfd_data.phases import load_phases
     from lfd_segmentation.metrics import matched_hamming, sharing
 
-    share = sharing([d.labels for d in seg.demos])
+    share = sharing([d.labels for d in seg.demos], demo_ids=[d.demo_id for d in seg.demos])   # (two arms: per demonstration)
     truth, est, scored, missing = [], [], [], []
     for i, d in enumerate(seg.demos):
         bag = bags_by_id.get(d.demo_id)
         ph = load_phases(bag) if bag is not None else None
         if ph is None or ph.arm != d.arm:
-            missing.append(d.demo_id) if ph is None else None
+            if ph is None and d.demo_id not in missing:
+                missing.append(d.demo_id)
             continue
         demo = read_demonstration(bag)
         if demo.num_steps != len(d.labels):
@@ -118,7 +119,8 @@ def score_segmentation(seg: Segmentation, bags_by_id: dict[str, pathlib.Path]) -
             entry["hamming_to_teacher"] = ham["per_demo"][scored.index(i)]
             entry["teacher_skills"] = sorted(set(truth[scored.index(i)].tolist()))
         per_demo.append(entry)
-    out = {"demonstrations": len(seg.demos), "num_motion_categories": share["num_categories"],
+    out = {"demonstrations": len({d.demo_id for d in seg.demos}), "label_sequences": len(seg.demos),
+           "num_motion_categories": share["num_categories"],
            "shared_fraction": share["shared_fraction"], "shared_needs_other_demos": share["need"],
            "single_demo_categories": _plain(share["single_demo_categories"]), "per_demo": per_demo,
            "hamming_to_teacher": None if ham is None else ham["distance"],
@@ -196,7 +198,9 @@ def _plain(v):
 
 
 def format_scores(s: dict) -> list[str]:
-    lines = [f"{s['demonstrations']} demonstrations, {s['num_motion_categories']} motion categories "
+    arms = (f" ({s['label_sequences']} arm sequences)" if s.get("label_sequences", s["demonstrations"]) != s["demonstrations"]
+            else "")
+    lines = [f"{s['demonstrations']} demonstrations{arms}, {s['num_motion_categories']} motion categories "
              f"({len(s['single_demo_categories'])} used by one demonstration only); time steps in categories shared by "
              f">= {s['shared_needs_other_demos']} other demonstrations: {s['shared_fraction']:.2f}"]
     if s["hamming_to_teacher"] is not None:

@@ -42,7 +42,7 @@ def label_mapping(truth, estimate) -> dict:
     return {int(ue[j]): int(ut[i]) for i, j in zip(r, c)}
 
 
-def sharing(labels_by_demo) -> dict:
+def sharing(labels_by_demo, demo_ids=None) -> dict:
     """How much of a segmentation is shared across demonstrations (thesis Fig. 4.4: "consistently
     recognizes repeated skills across demonstrations"); the definition of
     ``shared/tools/sharing_score.py``.
@@ -55,16 +55,25 @@ def sharing(labels_by_demo) -> dict:
     demonstration its ``categories`` (in order of first use), those it ``shares`` with at least
     ``need`` others, those it has ``own`` (no other demonstration uses them), and its
     ``shared_fraction``.
+
+    ``demo_ids`` (one per sequence): which demonstration each sequence is of, for a two-arm task
+    whose demonstrations give one sequence per arm: "the other demonstrations" are then the other
+    demonstration ids, not the other sequences (pooling both arms' sequences as demonstrations
+    would ask a left-arm category to be used by half of all the arms' sequences: for the table
+    assembly's 8 demonstrations, by 8 of the 15 others, which no one-arm category can be). Without
+    it every sequence is a demonstration of its own, as ``shared/tools/sharing_score.py`` counts.
     """
     seqs = [np.asarray(x).ravel() for x in labels_by_demo]
-    n = len(seqs)
+    ids = list(range(len(seqs))) if demo_ids is None else list(demo_ids)
+    if len(ids) != len(seqs):
+        raise ValueError(f"{len(ids)} demonstration ids for {len(seqs)} label sequences")
     users: dict = {}
-    for i, s in enumerate(seqs):
+    for i, s in zip(ids, seqs):
         for lab in np.unique(s):
             users.setdefault(lab.item(), set()).add(i)
-    need = max(1, n // 2)
+    need = max(1, len(set(ids)) // 2)
     per_demo, shared_steps, total = [], 0, 0
-    for i, s in enumerate(seqs):
+    for i, s in zip(ids, seqs):
         _, first = np.unique(s, return_index=True)
         cats = [s[j].item() for j in sorted(first)]
         shares = [c for c in cats if len(users[c] - {i}) >= need]

@@ -54,3 +54,23 @@ def test_sharing_counts_steps_in_categories_used_by_half_of_the_other_demonstrat
     s5 = sharing([[0, 1], [0, 2], [0, 3], [0, 4], [0, 0]])
     assert s5["need"] == 2 and s5["single_demo_categories"] == [1, 2, 3, 4] and s5["per_demo"][0]["own"] == [1]
     assert s5["shared_fraction"] == pytest.approx(6 / 10)
+
+
+def test_sharing_of_a_two_arm_task_counts_other_demonstrations_not_other_arms():
+    # 4 demonstrations x 2 arms; the left arm uses 0/1, the right 5/6; category 1 only in d0 and d1,
+    # 6 only in d3. Per demonstration id: need >= 2 of the 3 other demonstrations.
+    left = [[0, 1], [0, 1], [0, 0], [0, 0]]
+    right = [[5, 5], [5, 5], [5, 5], [5, 6]]
+    seqs = [x for pair in zip(left, right) for x in pair]
+    ids = [d for d in range(4) for _ in range(2)]
+    s = sharing(seqs, demo_ids=ids)
+    assert s["need"] == 2
+    assert [d["shares"] for d in s["per_demo"]] == [[0], [5], [0], [5], [0], [5], [0], [5]]
+    assert s["shared_fraction"] == pytest.approx(13 / 16)    # all but the 1s of d0, d1 and the 6 of d3
+    assert s["single_demo_categories"] == [6]
+    # pooled as 8 demonstrations (what the shared tool counts): need 4 of the 7 others, and a
+    # one-arm category has at most 3 other users
+    pooled = sharing(seqs)
+    assert pooled["need"] == 4 and pooled["shared_fraction"] == 0.0
+    with pytest.raises(ValueError, match="demonstration ids"):
+        sharing(seqs, demo_ids=ids[:-1])
