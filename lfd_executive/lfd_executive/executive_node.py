@@ -352,9 +352,7 @@ class ExecutiveNode(Node):
             if self.get_parameter("teacher_corrections").value:
                 # this node owns the recording while the teacher corrects (the recorder closes it,
                 # marked interrupted, if this node dies before its stop: lfd_sim_bridge.recorder_node)
-                from lfd_sim_bridge.recorder_node import hold_recording
-
-                owner = hold_recording(self, start.recording_token, self.get_name(), bag.name)
+                owner = self._hold_recording(start.recording_token, bag.name)
                 taught = wait_future(self._teacher.call_async(RunTeacher.Request(task_name=task, from_current_state=True, seed=len(self.corrections),
                                                                        recording_token=start.recording_token)),
                                      300.0, "the teacher's correction")
@@ -377,6 +375,20 @@ class ExecutiveNode(Node):
             if owner is not None:
                 self.destroy_publisher(owner)
             self._job.finish()
+
+    def _hold_recording(self, token: str, demo_id: str):
+        """A publisher on the recording's owner topic (lfd_data.checks.recording_owner_topic), held
+        while this node owns the recording, as ``lfd record`` holds one."""
+        import json
+
+        from lfd_data.checks import recording_owner_topic, token_digest
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from std_msgs.msg import String
+
+        pub = self.create_publisher(String, recording_owner_topic(token_digest(token)),
+                                    QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        pub.publish(String(data=json.dumps({"owner": self.get_name(), "pid": os.getpid(), "demo_id": demo_id})))
+        return pub
 
     def _on_relearn(self, request, response):
         """Segment everything (demonstrations + corrections) from scratch and rebuild the model."""

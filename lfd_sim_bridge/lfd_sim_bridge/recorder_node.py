@@ -94,20 +94,6 @@ from lfd_msgs.srv import StartRecording, StopRecording
 from lfd_sim_bridge import recording as rec
 
 
-def hold_recording(node, token: str, owner: str, demo_id: str):
-    """The owner's side of the owner watch (module doc): a publisher of ``node`` on the recording's
-    owner topic, latched, announcing ``owner``; hold it while the recording is yours, destroy it
-    after the stop. (``lfd record`` and the executive's correction recordings.)"""
-    import os
-
-    from lfd_data.checks import recording_owner_topic, token_digest
-
-    pub = node.create_publisher(String, recording_owner_topic(token_digest(token)),
-                                QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    pub.publish(String(data=json.dumps({"owner": owner, "pid": os.getpid(), "demo_id": demo_id})))
-    return pub
-
-
 STATUS_TOPIC = "/lfd/recorder/status"   # std_msgs/String, JSON: {"state": "idle"|"recording", "demo_id", "bag_path", "token_sha256", "owner", "fault", "closing"}
 OWNER_TIMEOUT_S = 2.0   # a recording whose owner left the graph this long ago is closed (parameter owner_timeout)
 HUNG_FACTOR = 10.0   # joint states silent this many joint_state_timeouts with their publisher still there: hung
