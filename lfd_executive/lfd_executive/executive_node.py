@@ -40,7 +40,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from lfd_data import DataError, Observation
 from lfd_data.conversions import duration_to_msg, pose_from_msg, pose_to_msg
-from lfd_data.node_runner import ExclusiveJob, answer_errors, finish_goal, spin_node, watch_cancel
+from lfd_data.node_runner import ExclusiveJob, answer_errors, finish_goal, hold_recording, spin_node, watch_cancel
 
 from lfd_executive.replay import METHODS, PrimitiveRecord, TaskReplayer, Unreachable, joint_plan, observation_from_joints
 from lfd_executive.task_model import TaskModel
@@ -352,7 +352,7 @@ class ExecutiveNode(Node):
             if self.get_parameter("teacher_corrections").value:
                 # this node owns the recording while the teacher corrects (the recorder closes it,
                 # marked interrupted, if this node dies before its stop: lfd_sim_bridge.recorder_node)
-                owner = self._hold_recording(start.recording_token, bag.name)
+                owner = hold_recording(self, start.recording_token, self.get_name(), bag.name)
                 taught = wait_future(self._teacher.call_async(RunTeacher.Request(task_name=task, from_current_state=True, seed=len(self.corrections),
                                                                        recording_token=start.recording_token)),
                                      300.0, "the teacher's correction")
@@ -375,20 +375,6 @@ class ExecutiveNode(Node):
             if owner is not None:
                 self.destroy_publisher(owner)
             self._job.finish()
-
-    def _hold_recording(self, token: str, demo_id: str):
-        """A publisher on the recording's owner topic (lfd_data.checks.recording_owner_topic), held
-        while this node owns the recording, as ``lfd record`` holds one."""
-        import json
-
-        from lfd_data.checks import recording_owner_topic, token_digest
-        from rclpy.qos import DurabilityPolicy, QoSProfile
-        from std_msgs.msg import String
-
-        pub = self.create_publisher(String, recording_owner_topic(token_digest(token)),
-                                    QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        pub.publish(String(data=json.dumps({"owner": self.get_name(), "pid": os.getpid(), "demo_id": demo_id})))
-        return pub
 
     def _on_relearn(self, request, response):
         """Segment everything (demonstrations + corrections) from scratch and rebuild the model."""

@@ -266,3 +266,24 @@ def finish_goal(goal_handle, canceled: bool, succeeded: bool, logger=None) -> No
             raise
         if logger is not None:
             logger.debug(f"goal not finished, shutting down: {exc!r}")
+
+
+def hold_recording(node, token: str, owner: str, demo_id: str):
+    """A publisher on the recording's owner topic (:func:`lfd_data.checks.recording_owner_topic`)
+    that ``node`` holds while it owns the recording ``token`` (``lfd record``, the executive's
+    correction recording): the recorder (``lfd_sim_bridge.recorder_node``) closes a recording,
+    marked interrupted, whose owner's publisher is gone (its process died). Transient-local, so
+    the announcement ``{"owner", "pid", "demo_id"}`` reaches a recorder that subscribes later.
+    Destroy the returned publisher when the recording is stopped."""
+    import json
+    import os
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    from lfd_data.checks import recording_owner_topic, token_digest
+
+    pub = node.create_publisher(String, recording_owner_topic(token_digest(token)),
+                                QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    pub.publish(String(data=json.dumps({"owner": owner, "pid": os.getpid(), "demo_id": demo_id})))
+    return pub

@@ -450,12 +450,10 @@ def run(args: argparse.Namespace) -> int:
             if not r.success:
                 raise RuntimeError(f"{demo_id}: {r.message}" + (f" (waited {OBJECT_WAIT_S:.0f} s)" if waited else ""))
             held.update(token=r.recording_token, bag=r.bag_path)
-            from lfd_data.checks import recording_owner_topic, token_digest
+            from lfd_data.node_runner import hold_recording
 
             # this command's node holds the recording while it lives (the recorder watches it)
-            owner_pub.append(node.create_publisher(String, recording_owner_topic(token_digest(r.recording_token)),
-                                                   QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)))
-            owner_pub[0].publish(String(data=json.dumps({"owner": "lfd record", "pid": os.getpid(), "demo_id": demo_id})))
+            owner_pub.append(hold_recording(node, r.recording_token, "lfd record", demo_id))
             seed = args.seed + args.index_start - 1 + i
             teacher_phases.clear()
             recording[:] = [demo_id]
