@@ -68,9 +68,10 @@ TASKS = {
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="demo_out", help="output directory (report, model, logs); default demo_out")
     p.add_argument("--task", choices=sorted(TASKS), default="pick_and_place")
-    p.add_argument("--method", default="fixed-order", choices=METHODS,
+    p.add_argument("--method", default="fixed-order", choices=METHODS + ("fsa-ic",),
                    help="sequencing method: default fixed-order, thesis Algorithm 4, the method of its pick-and-place "
-                        "and whiteboard experiments (Ch. 4.5); the FSA methods of Ch. 5 and the ASM baseline for comparison")
+                        "and whiteboard experiments (Ch. 4.5); the FSA methods of Ch. 5 and the ASM baseline for comparison; "
+                        "fsa-ic (table_assembly only): FSA-split on the model relearned with the interactive corrections")
     p.add_argument("--compare-methods", action="store_true",
                    help="also replay every other sequencing method on the same trials (thesis Table 5.1 style comparison)")
     p.add_argument("--configurations", metavar="FILE.yaml", help="trial configurations (scene format); default: 5 novel ones")
@@ -300,6 +301,8 @@ def check_arguments(args: argparse.Namespace, out: pathlib.Path) -> None:
     check_count(args.iterations, "--iterations", 1, 1_000_000)
     check_seed(args.seed, "--seed", default_marker=None)
     check_number(args.timeout, "--timeout (s)", minimum=0.0, strict_minimum=True)
+    if args.method == "fsa-ic":     # the table assembly's (thesis Table 5.1), run by table_assembly_eval
+        raise DataError(f"--method fsa-ic is the table assembly's (--task table_assembly), not {args.task}'s")
     check_output_dir(out, overwrite=True, what="output folder")
     earlier = [n for n in ("report.json", "report.md", "model") if (out / n).exists()]
     if earlier and not args.overwrite:

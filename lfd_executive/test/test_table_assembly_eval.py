@@ -226,3 +226,46 @@ def test_a_plan_just_beyond_reach_goes_as_far_as_the_arm_reaches():
     assert tae.reach_joint_plan(kin, 0, plan(line[:edge]), HOME_LEFT)[1] == ""       # within reach: as planned
     with pytest.raises(Unreachable):
         tae.reach_joint_plan(kin, 0, plan(line[[0, -1]]), HOME_LEFT)
+
+
+def test_demo_method_fsa_ic_learns_only_the_model_with_the_corrections(tmp_path, monkeypatch):
+    """``lfd demo --task table_assembly --method fsa-ic``: the argument is accepted and only the
+    FSA-IC model is learned, from the demonstrations and the corrections (the model without them
+    is not: FSA-IC is the only column); any other task refuses it."""
+    import argparse
+
+    from lfd_executive import demo
+
+    p = argparse.ArgumentParser()
+    demo.add_arguments(p)
+    args = p.parse_args(["--task", "table_assembly", "--method", "fsa-ic", "--out", str(tmp_path / "out"),
+                         "--chains", "1", "--iterations", "2", "--trials", "1", "--assists", "on"])
+    assert args.method == "fsa-ic"
+
+    class Demo:
+        def __init__(self, demo_id, is_correction):
+            self.demo_id, self.is_correction = demo_id, is_correction
+
+    loaded = [Demo("ta_01", False), Demo("ta_02", False), Demo("ta_corr_01", True)]
+    monkeypatch.setattr("lfd_data.bags.load_demonstrations", lambda paths: loaded)
+    monkeypatch.setattr(tae, "default_bags", lambda root: (["d"], ["c"]))
+    monkeypatch.setattr(tae, "correction_contingencies", lambda corrections, root: {g: "ta_corr" for g in tae.CORRECTIONS})
+    learned = []
+
+    class Stop(Exception):
+        pass
+
+    def learn(demos, out, **kw):
+        learned.append((out.name, [d.demo_id for d in demos]))
+        raise Stop
+
+    monkeypatch.setattr(tae, "learn", learn)
+    with pytest.raises(Stop):
+        demo.run(args)
+    assert learned == [("model_ic", ["ta_01", "ta_02", "ta_corr_01"])]
+
+    other = p.parse_args(["--task", "pick_and_place", "--method", "fsa-ic", "--out", str(tmp_path / "pp")])
+    with pytest.raises(DataError, match="fsa-ic"):
+        demo.check_arguments(other, tmp_path / "pp")
+    with pytest.raises(SystemExit):
+        p.parse_args(["--task", "table_assembly", "--method", "fsa-icc"])
