@@ -6,7 +6,7 @@ API::
 
     write_marker_textures(directory, ids=range(50))      # the PNG textures the simulator applies
     det = FiducialDetector(K, marker_sizes={id: side_m}, objects={id: (object_id, marker_in_object)})
-    det = FiducialDetector.for_scene(scene, K)           # sizes, offsets and supports from the scene
+    det = FiducialDetector.for_scene(scene, K)           # sizes, offsets, supports and rest_up from the scene
     for d in det.detect(rgb, camera_pose_in_torso, torso_in_world=torso_pose):   # camera pose = optical frame in torso
         d.object_id, d.marker_id, d.pose (7,) object pose in torso, d.reprojection_error (px)
         d.marker_pose (7,) marker pose in torso, d.corners (4, 2) px, d.support_correction (m)
@@ -25,8 +25,15 @@ corner localisation, no detection when a marker is occluded (e.g. by the arm) or
 the planar-pose ambiguity of small, steeply viewed squares. Both IPPE solutions are computed; when
 their reprojection errors are close (ratio below ``ambiguity_ratio``) the pose is ambiguous and the
 detector keeps the solution whose object orientation is closer to the last pose it reported for
-that marker, or, with no history yet, to the object standing upright in the torso frame (task
-objects rest on the table); otherwise the lower-error solution. Markers whose chosen solution's
+that marker, or, with no history yet, to the object resting as the scene places it: the solution
+whose object axis that points up at the scene's pose (``rest_up``; the object's z for an upright
+block) points most nearly up in the torso frame (task objects rest on the table); otherwise the
+lower-error solution. The table-assembly leg lies on its side (its z, the leg's axis, horizontal):
+with its z as the prior (as for every object before), the fresh detector took the wrong solution of
+its 3 cm marker whenever the two were close, the leg tipped up (measured,
+``bench_fiducial_limit.py --table``: 50 of the 257 leg detections of the static grid, 31 of the 41
+of the "far away" group, 40-109 mm and 79-108 deg off, reprojection errors of 0.1-0.3 px, inside
+the limit), and the history would then have kept it; with ``rest_up`` none. Markers whose chosen solution's
 reprojection error exceeds ``max_reprojection_error`` px are dropped (the limit applies to the pose
 that would be reported, not to the lower-error one). ``reset()`` forgets the history.
 
@@ -53,7 +60,12 @@ the viewing ray until it touches it (``Detection.support_correction``: by how mu
 nearest pose along the direction in which the estimate is uncertain that is physically possible;
 it only ever moves an estimate toward the true pose when the error is a depth error and the object
 is on or above its support. Measured on the benchmark's 1207 detections: the 9 wrong ones come
-within 0.4-2.5 mm, the largest error of the 1183 good ones goes from 9.6 to 5.4 mm.
+within 0.4-2.5 mm, the largest error of the 1183 good ones goes from 9.6 to 5.4 mm; on the table
+scene's lying leg (``--table``, static grid) the 95th percentile of its position error goes from
+8.7 to 3.6 mm, the largest from 17 to 5 mm. It takes the table top to be solid: where the simulated
+object is itself inside it (the table teacher's holding hand presses a corner of the tabletop
+~12 mm into the table while the leg is screwed in, the tabletop tipping by 6-9 deg), the detection
+is put on the surface, 12-16 mm from the simulator's pose.
 """
 from __future__ import annotations
 
@@ -103,7 +115,10 @@ def write_marker_textures(directory: str | Path, ids: Iterable[int] = range(50),
 # DEFAULT_AMBIGUITY_RATIO 3 (was 1.6) it drops 15 and keeps 9, off by 11-29 mm and <= 4 deg, still
 # all 1183 good ones; the support constraint (module docstring) brings those 9 within 2.5 mm. The
 # earlier 0.3 px dropped valid detections in plain view (0.33-0.46 px around the red block at
-# (0.63, 0.23), yaw 15 deg).
+# (0.63, 0.23), yaw 15 deg). The table-assembly objects (bench_fiducial_limit.py --table, issue 12)
+# stay inside it: their good plain-view detections over the three trial groups have errors up to
+# 0.34 px (the leg's 3 cm marker; the tabletop's 0.17 px), good ones during the table teacher up
+# to 0.44 px; no good detection dropped.
 DEFAULT_MAX_REPROJECTION_ERROR = 0.7
 
 # IPPE's two solutions for one square: below this ratio of their reprojection errors the pose is
@@ -166,6 +181,13 @@ def scene_supports(scene) -> dict[int, Support]:
     return out
 
 
+def scene_rest_up(scene) -> dict[int, np.ndarray]:
+    """{marker id: the axis (unit, object frame) of the scene's marker object that points up at
+    its pose in the scene}: (0, 0, 1) for an upright object, the leg's upward face for the
+    table-assembly leg lying on its side (the prior of an ambiguous pose with no history)."""
+    return {mid: quat_to_matrix(o.pose[3:])[2, :].copy() for mid, o in scene.marker_objects.items()}
+
+
 def _rodrigues_pose(rvec, tvec) -> np.ndarray:
     R, _ = cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))
     return np.concatenate([np.asarray(tvec, float).reshape(3), matrix_to_quat(R)])
@@ -177,7 +199,7 @@ class FiducialDetector:
     def __init__(self, K, marker_sizes: Mapping[int, float],
                  objects: Mapping[int, tuple[str, np.ndarray]] | None = None, dist_coeffs=None,
                  max_reprojection_error: float = 2.0, ambiguity_ratio: float = DEFAULT_AMBIGUITY_RATIO, blur_ksize: int = 3,
-                 supports: Mapping[int, Support] | None = None):
+                 supports: Mapping[int, Support] | None = None, rest_up: Mapping[int, np.ndarray] | None = None):
         self.K = np.asarray(K, float)
         if self.K.shape != (3, 3):
             raise ValueError(f"K must be 3x3, got {self.K.shape}")
@@ -188,6 +210,8 @@ class FiducialDetector:
         self.ambiguity_ratio = float(ambiguity_ratio)
         self.blur_ksize = int(blur_ksize)
         self.supports = dict(supports or {})   # marker id -> Support (the support constraint; none: off)
+        # marker id -> the object axis that points up when it rests (the prior; none: the object's z)
+        self.rest_up = {int(k): np.asarray(v, float) / np.linalg.norm(v) for k, v in (rest_up or {}).items()}
         self._last: dict[int, np.ndarray] = {}
         params = cv2.aruco.DetectorParameters()
         # AprilTag-style edge refinement: on the rendered (aliased) images it removes the ~2 %
@@ -201,6 +225,7 @@ class FiducialDetector:
     def for_scene(cls, scene, K, **kw) -> "FiducialDetector":
         objs = scene.marker_objects
         kw.setdefault("supports", scene_supports(scene))
+        kw.setdefault("rest_up", scene_rest_up(scene))
         return cls(K, scene.marker_sizes, {mid: (o.id, o.marker.offset) for mid, o in objs.items()}, **kw)
 
     def detect_markers(self, rgb: np.ndarray):
@@ -283,8 +308,9 @@ class FiducialDetector:
             if mid in self._last:
                 ref = self._last[mid][3:]
                 choice = min(poses[:2], key=lambda p: quat_angle(p[0][3:], ref))
-            else:       # upright: the object's z axis closest to the torso's
-                choice = max(poses[:2], key=lambda p: quat_to_matrix(p[0][3:])[2, 2])
+            else:       # resting: the object's up axis (rest_up) closest to the torso's z
+                up = self.rest_up.get(mid, np.array([0.0, 0.0, 1.0]))
+                choice = max(poses[:2], key=lambda p: float(quat_to_matrix(p[0][3:])[2, :] @ up))
         obj_t, marker_t, err = choice
         moved = 0.0
         if torso_in_world is not None and mid in self.supports:

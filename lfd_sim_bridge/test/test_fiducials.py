@@ -283,3 +283,38 @@ def test_supports_and_lowest_points_from_the_scene():
     assert leg.lowest(np.array([0, 0, 1.0, 0, 0, 0, 1])) == pytest.approx(1.0 - 0.20 - 0.03)   # on its screw's tip
     side = np.array([0, 0, 1.0, np.sin(np.pi / 4), 0, 0, np.cos(np.pi / 4)])                     # lying on its side
     assert leg.lowest(side) == pytest.approx(1.0 - 0.025)
+
+
+def test_the_lying_legs_ambiguous_marker_is_resolved_to_the_leg_lying_not_tipped_up():
+    """The table-assembly leg lies on its side, its 3 cm marker on the upward face (its z, the
+    leg's axis, horizontal). A far-away leg's marker (trial group "far away", the leg at (0.83,
+    0.32) yaw 50 deg in the world; measured corners, benchmarks/bench_fiducial_limit.py --table)
+    has two IPPE poses of close reprojection error: a fresh detector must take the one with the leg
+    resting as the scene places it. With the object's z as the prior (as for the upright objects),
+    it took the other: the leg tipped up, 105 deg and 74 mm off, its error 0.13 px, inside the limit."""
+    from lfd_sim_bridge.fiducials import DEFAULT_AMBIGUITY_RATIO, DEFAULT_MAX_REPROJECTION_ERROR
+
+    scene = load_scene("table_assembly")
+    truth = np.array([0.880001, 0.320001, -0.220694, 0.640848, 0.298855, 0.298818, 0.640865])   # the leg, torso frame
+    corners = np.array([[299.362457, 61.037346], [312.423645, 72.534309], [293.687073, 80.984711], [280.625214, 69.415932]])
+    det = FiducialDetector.for_scene(scene, WB_K, max_reprojection_error=DEFAULT_MAX_REPROJECTION_ERROR)
+    (_, e0), (_, e1) = det.marker_pose_candidates(corners, 0.03)
+    assert e1 < DEFAULT_AMBIGUITY_RATIO * e0                                   # genuinely ambiguous
+    d, accepted = det.estimate(corners, 21, WB_CAM, WB_TORSO)
+    assert accepted and d.object_id == "leg"
+    assert np.linalg.norm(d.pose[:3] - truth[:3]) < 0.005 and np.degrees(quat_angle(d.pose[3:], truth[3:])) < 2
+    z_prior = FiducialDetector.for_scene(scene, WB_K, max_reprojection_error=DEFAULT_MAX_REPROJECTION_ERROR, rest_up={})
+    old, accepted = z_prior.estimate(corners, 21, WB_CAM, WB_TORSO)
+    assert accepted and np.degrees(quat_angle(old.pose[3:], truth[3:])) > 60   # the fault this prior removes
+
+
+def test_rest_up_is_the_objects_z_except_for_the_lying_leg():
+    """The prior is unchanged for every object that rests upright (all of pick_and_place and
+    whiteboard, and the tabletop); the leg's is its upward (+y) face."""
+    from lfd_sim_bridge.fiducials import scene_rest_up
+
+    for name in ("pick_and_place", "whiteboard"):
+        for mid, up in scene_rest_up(load_scene(name)).items():
+            assert np.allclose(up, [0, 0, 1], atol=1e-9), (name, mid, up)
+    ta = scene_rest_up(load_scene("table_assembly"))
+    assert np.allclose(ta[20], [0, 0, 1], atol=1e-9) and np.allclose(ta[21], [0, 1, 0], atol=1e-6)
