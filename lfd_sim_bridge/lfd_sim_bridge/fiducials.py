@@ -63,9 +63,10 @@ is on or above its support. Measured on the benchmark's 1207 detections: the 9 w
 within 0.4-2.5 mm, the largest error of the 1183 good ones goes from 9.6 to 5.4 mm; on the table
 scene's lying leg (``--table``, static grid) the 95th percentile of its position error goes from
 8.7 to 3.6 mm, the largest from 17 to 5 mm. It takes the table top to be solid: where the simulated
-object is itself inside it (the table teacher's holding hand presses a corner of the tabletop
-~12 mm into the table while the leg is screwed in, the tabletop tipping by 6-9 deg), the detection
-is put on the surface, 12-16 mm from the simulator's pose.
+object is itself inside it (while the table teacher screws in the leg of ta_01's configuration, the
+simulated tabletop tips by 6-9 deg with its corner at the hole, where the other hand presses,
+~12 mm inside the table), the detection is put on the surface, 12-16 mm from the simulator's pose
+(the pose without the constraint is within 2.5 mm).
 """
 from __future__ import annotations
 
