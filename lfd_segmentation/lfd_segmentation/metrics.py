@@ -62,8 +62,12 @@ def sharing(labels_by_demo, demo_ids=None) -> dict:
     would ask a left-arm category to be used by half of all the arms' sequences: for the table
     assembly's 8 demonstrations, by 8 of the 15 others, which no one-arm category can be). Without
     it every sequence is a demonstration of its own, as ``shared/tools/sharing_score.py`` counts.
+
+    Steps labelled -1 (an arm's steps while the other arm is active, ``segment_demonstrations``)
+    are no motion category and are left out: counted, they would make half of a two-arm task's
+    steps "shared" by every demonstration (the shared tool counts them; one-arm tasks have none).
     """
-    seqs = [np.asarray(x).ravel() for x in labels_by_demo]
+    seqs = [s[s >= 0] for s in (np.asarray(x).ravel() for x in labels_by_demo)]
     ids = list(range(len(seqs))) if demo_ids is None else list(demo_ids)
     if len(ids) != len(seqs):
         raise ValueError(f"{len(ids)} demonstration ids for {len(seqs)} label sequences")

@@ -74,3 +74,15 @@ def test_sharing_of_a_two_arm_task_counts_other_demonstrations_not_other_arms():
     assert pooled["need"] == 4 and pooled["shared_fraction"] == 0.0
     with pytest.raises(ValueError, match="demonstration ids"):
         sharing(seqs, demo_ids=ids[:-1])
+
+
+def test_sharing_leaves_out_the_steps_of_an_inactive_arm():
+    # a two-arm task: each arm's sequence has -1 while the other arm is active. Those steps are no
+    # category; counted, every demonstration would "share" them (here: 8 of the 16 steps)
+    left = [[0, 0, -1, -1], [1, 1, -1, -1], [2, 2, -1, -1]]
+    right = [[-1, -1, 5, 5], [-1, -1, 5, 5], [-1, -1, 6, 6]]
+    seqs = [x for pair in zip(left, right) for x in pair]
+    s = sharing(seqs, demo_ids=[d for d in range(3) for _ in range(2)])
+    assert s["num_categories"] == 5 and -1 not in s["single_demo_categories"]
+    assert s["shared_fraction"] == pytest.approx(4 / 12)       # only the 5s of d0 and d1
+    assert [d["categories"] for d in s["per_demo"]] == [[0], [5], [1], [5], [2], [6]]
