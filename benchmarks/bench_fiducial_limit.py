@@ -40,12 +40,13 @@ from __future__ import annotations
 
 import argparse
 import itertools
+from pathlib import Path
 
 import numpy as np
 
 from lfd_data.geometry import pose_compose, pose_inverse, quat_angle, quat_to_matrix
 from lfd_sim_bridge.fiducials import DEFAULT_MAX_REPROJECTION_ERROR, FiducialDetector, choose_reprojection_limit
-from lfd_sim_bridge.scene import SceneError, check_configuration, load_scene
+from lfd_sim_bridge.scene import SceneError, check_configuration, load_configurations, load_scene
 from lfd_sim_bridge.sim import Pr2Sim
 
 
@@ -149,7 +150,7 @@ def teacher(scene_name: str, seeds, samples) -> None:
     sim.close()
 
 
-TABLE_CONFIGURATIONS = "bags/table_assembly/configurations.yaml"
+TABLE_CONFIGURATIONS = Path(__file__).resolve().parents[1] / "bags" / "table_assembly" / "configurations.yaml"
 # (configuration number, teacher seed, seed of the failed nominal grasp before a correction or None),
 # as bags/README.md records them: ta_01, ta_corr_01 (difficult angle), ta_corr_02 (far away)
 TABLE_RUNS = ((1, 31, None), (9, 90, 1090), (10, 101, 1100))
@@ -194,13 +195,10 @@ def table_grid(n: int, samples, frames) -> None:
 def table_teacher(runs, samples, frames) -> None:
     """Frames at 5 Hz while the table teacher runs in-process (as run_in_sim executes it, each
     motion planned after the previous one ended), labelled with the teacher's step."""
-    import yaml
-
     from lfd_sim_bridge import table_assembly as ta
     from lfd_sim_bridge.table_teacher import table_assembly_motions
 
-    with open(TABLE_CONFIGURATIONS) as f:
-        configurations = yaml.safe_load(f)["configurations"]
+    _, configurations = load_configurations(TABLE_CONFIGURATIONS)
     scene = load_scene("table_assembly")
     sim = Pr2Sim(scene, seed=0)
     dets = detectors(scene, sim)
