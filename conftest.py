@@ -55,6 +55,8 @@ def start_node(request):
     yield start
     failed = getattr(request.node, "rep_call", None) is not None and request.node.rep_call.failed
     for p in procs:
+        if failed:
+            p.dump_stacks(wait=0.5)   # (a node that did not answer: where it was, in its log below)
         code = p.stop()
         if failed or code not in (0, -2, 130, None):
             print(f"\n----- log of {p.executable} (exit {code}) -----\n{p.output()}")

@@ -99,6 +99,28 @@ class NodeProcess:
     def alive(self) -> bool:
         return self.proc.poll() is None
 
+    def dump_stacks(self, wait: float = 1.0) -> None:
+        """Ask a running node for every thread's stack (``kill -USR1``: lfd_data.node_runner's
+        ``spin_node`` registers it with faulthandler); it lands in the node's log."""
+        if self.alive():
+            try:
+                self.proc.send_signal(signal.SIGUSR1)
+            except ProcessLookupError:
+                return
+            try:
+                self.proc.wait(timeout=wait)
+            except subprocess.TimeoutExpired:
+                pass
+
+    def kill_hung(self) -> None:
+        """A node that did not end after its SIGINT: its stacks into the log (why it hangs), then SIGKILL."""
+        self.dump_stacks()
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.proc.wait()
+
     def wait_for(self, node, services=(), actions=(), topics=(), timeout: float = 30.0) -> None:
         """Block until the named services/actions/topics are discoverable from ``node`` (an rclpy Node)."""
         import rclpy
@@ -125,11 +147,7 @@ class NodeProcess:
                 os.killpg(self.proc.pid, signal.SIGINT)
                 self.proc.wait(timeout=timeout)
             except (subprocess.TimeoutExpired, ProcessLookupError):
-                try:
-                    os.killpg(self.proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                self.proc.wait()
+                self.kill_hung()
         with _LIVE_LOCK:
             if self in _LIVE:
                 _LIVE.remove(self)
@@ -160,11 +178,7 @@ def stop_all(timeout: float = 10.0, only=None) -> list[str]:
         try:
             p.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            try:
-                os.killpg(p.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            p.proc.wait()
+            p.kill_hung()
         p.stop()   # (ended: only unregisters it and closes its log)
     return [p.executable for p in procs]
 

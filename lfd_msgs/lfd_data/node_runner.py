@@ -25,6 +25,7 @@ that call it all declare ``<exec_depend>rclpy</exec_depend>``.
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import signal
 import sys
 import threading
@@ -40,26 +41,28 @@ R = TypeVar("R")
 PARAMETER_ERRORS: tuple[type[BaseException], ...] = (DataError, ValueError, RuntimeError, OSError)
 
 
-def _interrupt_once(raise_interrupt: bool = True) -> None:
-    """The first SIGINT ends the spin; later ones are ignored while the node cleans up.
+def _interrupt_once(stop: threading.Event) -> None:
+    """The first SIGINT sets ``stop``, which ends the polling spin; later ones are ignored while
+    the node cleans up.
 
     Ctrl-C in a terminal running ``ros2 launch`` delivers SIGINT twice (the terminal's, to the
     whole process group, then launch's own): the second must not interrupt the clean-up. Also
     installed when SIGINT was inherited as ignored (a background job of a script), so that
     Ctrl-C / ``kill -INT`` stops every node alike. rclpy's handler, installed after, chains to it.
 
-    ``raise_interrupt=False`` (rclpy's own handler is installed): rclpy's handler already shuts
-    the context down, which ends the spin, so no KeyboardInterrupt is raised. Raised at any
-    bytecode of the spin, it can land inside rclpy (half-built ``Task`` objects whose ``__del__``
-    then prints "Exception ignored ... AttributeError" at exit).
+    It never raises: a KeyboardInterrupt raised at an arbitrary bytecode of the spin can land
+    inside ``threading``'s own locks (the executor's thread pool takes its idle semaphore's lock
+    in ``submit``) and leave one held for good; the clean-up's next ``spin_once`` then deadlocks
+    (seen: 1 in 10-20 Ctrl-C's of a node spun without rclpy's handler).
     """
     def on_sigint(signum, frame):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if raise_interrupt:
-            raise KeyboardInterrupt
+        stop.set()
 
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, on_sigint)
+        with contextlib.suppress(AttributeError, RuntimeError, ValueError):   # stacks on demand: kill -USR1 <pid>
+            faulthandler.register(signal.SIGUSR1, all_threads=True)
 
 
 def _flush(runner, times: int = 10, period: float = 0.05) -> None:
@@ -86,12 +89,16 @@ def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "m
     ``executor``: "multi" (``MultiThreadedExecutor(num_threads)``) or "single"
     (``SingleThreadedExecutor``). ``startup_errors``: exceptions of the node's constructor (bad
     parameters, unreadable files) printed as ``"<program>: <message>"`` on stderr, exit code 1.
-    ``handle_signals=False``: rclpy installs no SIGINT handler, so Ctrl-C arrives as
-    KeyboardInterrupt while the context is still valid (``before_destroy`` can still finish
-    goals); give ``poll`` then, so the spin returns to Python regularly. ``poll`` (s): spin with
-    ``spin_once(poll)`` while rclpy is ok and ``until(node)`` is not true. ``before_destroy(node)``:
-    the node's own clean-up (stop threads, close files), run before the executor and the node go
-    away, also after Ctrl-C. ``exit_code(node)``: the code after a normal end of the spin.
+    ``handle_signals=False``: rclpy installs no SIGINT handler, so the context is still valid
+    after Ctrl-C and ``before_destroy`` can still finish goals. ``poll`` (s, default 0.1): the
+    spin is ``spin_once(poll)`` while rclpy is ok, no SIGINT came and ``until(node)`` is not
+    true, never one unbounded wait: rclpy's own handler triggers the executors' guard conditions
+    *before* it shuts the context down (its signal thread, ``rclpy::shutdown_contexts``), so an
+    executor woken in between sees a valid context, waits again with no time-out and is never
+    woken (a node that ignored its Ctrl-C). ``before_destroy(node)``: the node's own clean-up
+    (stop threads, close files), run before the executor and the node go away, also after
+    Ctrl-C. ``exit_code(node)``: the code after a normal end of the spin. In every mode
+    ``kill -USR1 <pid>`` prints every thread's stack to stderr (a hung node can say where).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
@@ -99,7 +106,10 @@ def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "m
 
     if executor not in ("multi", "single"):
         raise ValueError(f"executor must be 'multi' or 'single', got {executor!r}")
-    _interrupt_once(raise_interrupt=not handle_signals)
+    if poll is not None and not 0 < poll <= 10:
+        raise ValueError(f"poll must lie in (0, 10] s, got {poll!r}")
+    interrupted = threading.Event()
+    _interrupt_once(interrupted)
     if handle_signals:
         rclpy.init(args=args)
     else:
@@ -117,12 +127,9 @@ def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "m
             return 1
         runner = MultiThreadedExecutor(num_threads=num_threads) if executor == "multi" else SingleThreadedExecutor()
         runner.add_node(node)
-        if poll is None and until is None:
-            runner.spin()
-        else:
-            while rclpy.ok() and not (until is not None and until(node)):
-                runner.spin_once(timeout_sec=0.1 if poll is None else poll)
-        if exit_code is not None:
+        while rclpy.ok() and not interrupted.is_set() and not (until is not None and until(node)):
+            runner.spin_once(timeout_sec=0.1 if poll is None else poll)
+        if exit_code is not None and not interrupted.is_set():
             code = int(exit_code(node))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -166,10 +166,24 @@ _NODE = textwrap.dedent("""
         def _tick(self):
             self.ticks += 1
 
+    class Idle(Ticker):
+        # No timer, nothing to wake the executor; 0.5 s after start the rcl context is shut down
+        # the way rclpy's signal thread does it (rcl_shutdown: no on-shutdown callbacks, so no
+        # executor is woken).
+        def __init__(self):
+            Node.__init__(self, "idle")
+            self.ticks = 0
+            import threading, rclpy.utilities
+            context = rclpy.utilities.get_default_context()
+            threading.Timer(0.5, lambda: context._Context__context.shutdown()).start()
+            print("ready", flush=True)
+
     mode = sys.argv[1]
     kwargs = dict(program="ticker_node", startup_errors=(DataError,),
                   before_destroy=lambda node: print(f"cleanup after {node.ticks} ticks", flush=True))
-    if mode == "until":
+    if mode.startswith("rcl_shutdown"):
+        code = spin_node(Idle, executor=mode.split("-")[1], num_threads=2, **kwargs)
+    elif mode == "until":
         code = spin_node(Ticker, executor="single", until=lambda n: n.ticks >= 20, exit_code=lambda n: 7, **kwargs)
     elif mode == "nosignals":
         code = spin_node(Ticker, executor="multi", num_threads=2, handle_signals=False, poll=0.05, **kwargs)
@@ -181,13 +195,21 @@ _NODE = textwrap.dedent("""
 """)
 
 
-def _run(*argv, interrupt=False):
+def _run(*argv, interrupt=False, dump=False, timeout=60):
     proc = subprocess.Popen([sys.executable, "-c", _NODE, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     if interrupt:
         assert proc.stdout.readline().strip() == "ready"
         time.sleep(0.5)
+        if dump:
+            proc.send_signal(signal.SIGUSR1)   # every thread's stack on stderr; the node keeps running
+            time.sleep(0.3)
         proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"the node did not end within {timeout} s:\n{out}\n{err}")
     return proc.returncode, out, err
 
 
@@ -212,6 +234,43 @@ def test_spin_node_ends_cleanly_on_sigint(mode):
     assert code == 0, err
     assert "Traceback" not in err, err
     assert "cleanup after" in out and "code 0 ok False" in out
+
+
+def test_the_sigint_handler_of_a_polling_spin_never_raises_and_ignores_the_second():
+    """handle_signals=False: Ctrl-C only sets the spin's flag. A handler that raised
+    KeyboardInterrupt could land inside threading's own locks (the executor's thread pool takes
+    its idle semaphore's lock in ``submit``) and leave one held for good: the clean-up's spin then
+    hung (1 in 10-20 Ctrl-C's of a test node under load)."""
+    script = textwrap.dedent("""
+        import os, signal, threading
+        from lfd_data.node_runner import _interrupt_once
+        stop = threading.Event()
+        _interrupt_once(stop)
+        os.kill(os.getpid(), signal.SIGINT)      # delivered at the next bytecode: must not raise
+        for _ in range(1000):
+            pass
+        print("set", stop.is_set(), "ignored", signal.getsignal(signal.SIGINT) is signal.SIG_IGN)
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "set True ignored True"
+
+
+@pytest.mark.parametrize("executor", ["multi", "single"])
+def test_spin_node_ends_when_the_context_is_shut_down_without_waking_the_executor(executor):
+    """rclpy's SIGINT handler (its signal thread) triggers the executors' guard conditions first
+    and shuts the contexts down after (rcl_shutdown, no on-shutdown callbacks): an executor woken
+    in between saw a valid context and waited again with no time-out, for good (CI: a
+    dmp_planner_node that ignored its Ctrl-C). The spin polls, so it sees the shut-down context."""
+    code, out, err = _run(f"rcl_shutdown-{executor}", timeout=20)
+    assert code == 0, err
+    assert "cleanup after" in out and "code 0 ok False" in out, (out, err)
+
+
+def test_kill_usr1_prints_every_threads_stack_and_the_node_goes_on():
+    code, out, err = _run("multi", interrupt=True, dump=True)
+    assert code == 0 and "cleanup after" in out, err
+    assert "most recent call first" in err and "spin_node" in err, err
 
 
 def test_spin_node_refuses_an_unknown_executor():
