@@ -47,6 +47,16 @@ Ties
     the part it ends at (drawing in the "robot" checkbox). Any of the tied frames shifts the
     goal identically when they are rigidly related, so (2) and (3) only choose the name.
 
+Parts of one rigid body (:func:`rigid_bodies`)
+    Object frames whose relative pose stays the same (within ``RIGID_TOLERANCE`` /
+    ``RIGID_ANGLE_TOLERANCE``) at every step of every demonstration, while the demonstrations
+    move them by more than the clustering threshold, are parts of one rigid body: their
+    clusters hold the same end points, so the data cannot, and need not, choose between them.
+    When the largest clusters are those of the parts of one body only, the frame is decided by
+    the cluster (``tie`` false) and the part is named by rules (1)-(3), said in ``reason``. A
+    body that the demonstrations never moved gives no such evidence (two objects that merely
+    stood still would look rigid), and a tie between a body and any other frame stays a tie.
+
 Default threshold: 5 cm. The task objects are blocks of a few centimetres; a teacher's
 end points relative to the relevant object repeat to about 1-2 cm, while configurations move
 objects by 10 cm or more, so 5 cm joins repeated end points and keeps different objects'
@@ -80,6 +90,16 @@ STILL_TOLERANCE = 1e-3
 
 NEAR_TOLERANCE = 1e-2
 """Frame origins whose distances to a segment's end point differ by less than this are equally near (ties)."""
+
+
+RIGID_TOLERANCE = 0.02
+"""m: two object frames whose relative position varies by no more than this at every step of every
+demonstration are parts of one rigid body (the whiteboard's checkboxes, fiducials on one board:
+measured within 1.1 cm and 1.3 deg with the head camera's ArUco poses; separate objects vary by
+19 cm or more)."""
+
+RIGID_ANGLE_TOLERANCE = np.radians(5.0)
+"""rad: the same for their relative orientation."""
 
 RESERVED_FRAMES = (FRAME_TORSO, FRAME_NONE, FRAME_GRIPPER, FRAME_WORLD)
 
@@ -161,6 +181,50 @@ def _frame_motion(demo: Demonstration, segment, frame: str) -> float:
     return float(np.linalg.norm(demo.object_poses[segment.end, j, :3] - demo.object_poses[segment.start, j, :3]))
 
 
+def rigid_bodies(demos: Sequence[Demonstration], frames: Sequence[str], moved_at_least: float) -> dict[str, frozenset[str]]:
+    """The object frames that are parts of one rigid body with another (module docstring): for
+    each such frame, the set of its body's frames (itself included); frames not listed stand alone.
+
+    Frames a and b are one body when every demonstration has both, their relative pose
+    ``a^-1 b`` stays within ``RIGID_TOLERANCE`` of its median position and within
+    ``RIGID_ANGLE_TOLERANCE`` of one of its orientations over all steps of all demonstrations, and a's position at the first step differs between two
+    demonstrations by more than ``moved_at_least`` (m): the evidence that they move together.
+    Bodies are the connected sets of that relation, and every pair in a body must satisfy it."""
+    from lfd_data.geometry import pose_relative, quat_angle
+
+    objects = [f for f in frames if f not in RESERVED_FRAMES and all(f in d.object_ids for d in demos)]
+    if len(demos) < 2:
+        return {}
+
+    def rigid(a: str, b: str) -> bool:
+        rel = np.concatenate([pose_relative(d.object_poses[:, d.object_ids.index(a)], d.object_poses[:, d.object_ids.index(b)])
+                              for d in demos])
+        ref_p = np.median(rel[:, :3], axis=0)
+        if np.max(np.linalg.norm(rel[:, :3] - ref_p, axis=1)) > RIGID_TOLERANCE:
+            return False
+        return bool(np.max(quat_angle(rel[:, 3:], rel[len(rel) // 2, 3:])) <= RIGID_ANGLE_TOLERANCE)
+
+    starts = {f: np.array([d.object_poses[0, d.object_ids.index(f), :3] for d in demos]) for f in objects}
+    moved = {f: float(np.max(np.linalg.norm(starts[f][:, None] - starts[f][None], axis=-1))) > moved_at_least for f in objects}
+    pairs = {(a, b) for i, a in enumerate(objects) for b in objects[i + 1:] if moved[a] and moved[b] and rigid(a, b)}
+    body_of: dict[str, frozenset[str]] = {}
+    for a in objects:                       # connected sets, kept only where every pair is rigid
+        if a in body_of:
+            continue
+        body, todo = {a}, [a]
+        while todo:
+            x = todo.pop()
+            for y in objects:
+                if y not in body and ((x, y) in pairs or (y, x) in pairs):
+                    body.add(y)
+                    todo.append(y)
+        members = [f for f in objects if f in body]
+        if len(members) > 1 and all((x, y) in pairs for i, x in enumerate(members) for y in members[i + 1:]):
+            for f in members:
+                body_of[f] = frozenset(members)
+    return body_of
+
+
 def complete_linkage_clusters(points: np.ndarray, threshold: float) -> np.ndarray:
     """Cluster labels (0..k-1) such that all points sharing a label are pairwise within ``threshold``.
 
@@ -209,6 +273,7 @@ def detect_frames(demos: Sequence[Demonstration], segmentation: Segmentation,
         raise DataError(f"object_pose_at must be 'end' or 'start', got {object_pose_at!r}")
     index = _validate(demos, segmentation, float(distance_threshold))
     frames = candidate_frames(demos, include_gripper, include_world)
+    bodies = rigid_bodies(demos, frames, float(distance_threshold))
     out = copy.deepcopy(segmentation)
 
     # Group segments by (arm, motion category), in a fixed order.
@@ -240,7 +305,7 @@ def detect_frames(demos: Sequence[Demonstration], segmentation: Segmentation,
             for i, lab in zip(members, labels):
                 sizes[i, f] = counts[lab] if counts[lab] >= 2 else 0   # singleton clusters are dropped
         for i, r in enumerate(refs):
-            decision_of[(r.demo.demo_id, arm, r.segment_index)] = _decide(r, arm, label, frames, sizes[i], n, object_pose_at)
+            decision_of[(r.demo.demo_id, arm, r.segment_index)] = _decide(r, arm, label, frames, sizes[i], n, object_pose_at, bodies)
 
     decisions: list[FrameDecision] = []
     for dl in out.demos:
@@ -252,7 +317,7 @@ def detect_frames(demos: Sequence[Demonstration], segmentation: Segmentation,
 
 
 def _decide(ref: _SegmentRef, arm: int, label: int, frames: list[str], sizes: np.ndarray, group_size: int,
-            object_pose_at: str) -> FrameDecision:
+            object_pose_at: str, bodies: dict[str, frozenset[str]] | None = None) -> FrameDecision:
     seg = ref.segment
     where = f"segment {ref.segment_index} (steps {seg.start}-{seg.end}) of {ref.demo.demo_id!r}, {ARM_NAMES[arm]} arm, motion category {label}"
     clusters = ", ".join(f"{frames[f]}={int(sizes[f])}" for f in range(len(frames)) if sizes[f] > 0)
@@ -284,7 +349,9 @@ def _decide(ref: _SegmentRef, arm: int, label: int, frames: list[str], sizes: np
     near = [f for f in still if dist[f] <= nearest + NEAR_TOLERANCE]
     f = near[0]  # candidate order among the equally still, equally near frames
     decision.coordinate_frame = frames[f]
-    decision.tie = True
+    body = (bodies or {}).get(frames[tied[0]])
+    one_body = body is not None and all(frames[g] in body for g in tied)
+    decision.tie = not one_body
     if len(still) < len(tied):
         rule = "it moved least during the segment"
     elif len(near) < len(still):
@@ -293,6 +360,11 @@ def _decide(ref: _SegmentRef, arm: int, label: int, frames: list[str], sizes: np
         rule = "candidate order (the tied frames moved equally and are equally near)"
     facts = ", ".join(f"{frames[g]} moved {motion[g] * 100:.1f} cm" + (f", {dist[g] * 100:.1f} cm away" if g in dist else "")
                       for g in tied)
+    if one_body:
+        decision.reason = (f"{where}: {frames[f]}, the frame of the largest cluster holding it ({clusters}); "
+                           f"{[frames[g] for g in tied]} are parts of one rigid body (the same relative pose in every "
+                           f"demonstration), so they hold the same cluster; named {frames[f]} as {rule} ({facts})")
+        return decision
     decision.reason = (f"{where}: {frames[f]}; tie between {[frames[g] for g in tied]} with clusters of {best} "
                        f"({clusters}); broken by {rule} ({facts})")
     return decision

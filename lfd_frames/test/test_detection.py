@@ -103,10 +103,14 @@ def test_pick_and_place_carried_block_tie_is_reported():
 
 
 def test_tie_between_still_frames_uses_candidate_order():
+    """P and Q share their origin below the end point, Q turned by a yaw that differs between
+    demonstrations: not one rigid body (their relative orientation changes), equally still,
+    equally near: a tie, broken by candidate order."""
     demos, segs = [], []
     for i in range(3):
         ee = np.array([0.5 + 0.2 * i, 0.1 * i, 0.0])
-        d, s = static_demo(f"tie_{i}", ee, {"P": _obj(ee - [0, 0, 0.1]), "Q": _obj(ee - [0.1, 0, 0])})
+        q = np.concatenate([ee - [0, 0, 0.1], yaw_quat(0.6 * i)])
+        d, s = static_demo(f"tie_{i}", ee, {"P": _obj(ee - [0, 0, 0.1]), "Q": q})
         demos.append(d)
         segs.append([s])
     _, dec = detect_frames(demos, segmentation_of(demos, segs))
@@ -114,18 +118,60 @@ def test_tie_between_still_frames_uses_candidate_order():
     assert all(x.tie and "candidate order" in x.reason for x in dec)
 
 
-def test_tie_between_still_frames_goes_to_the_nearest():
-    """Parts of one rigid body (three checkboxes on a board) always tie; the nearest part wins."""
+def _board_set(moves: float, yaw_step: float = 0.0, noise: float = 0.0):
+    """Three checkboxes on one board (fixed offsets on it), the board moved by ``moves`` m and
+    turned by ``yaw_step`` rad between demonstrations; the segment ends at box_here."""
+    from lfd_data.geometry import pose_compose
+
+    rng = np.random.default_rng(5)
     demos, segs = [], []
     for i in range(3):
-        ee = np.array([0.5 + 0.2 * i, 0.1 * i, 0.0])
-        boxes = {"box_far": _obj(ee - [0.2, 0, 0.02]), "box_here": _obj(ee - [0, 0, 0.02]), "box_mid": _obj(ee - [0.1, 0, 0.02])}
-        d, s = static_demo(f"board_{i}", ee, boxes)
+        board = np.concatenate([[0.5 + moves * i, moves * 0.5 * i, 0.0], yaw_quat(yaw_step * i)])
+        boxes = {name: pose_compose(board, _obj(off)) for name, off in
+                 (("box_far", [0.2, 0, 0]), ("box_here", [0, 0, 0]), ("box_mid", [0.1, 0, 0]))}
+        boxes = {k: v + np.concatenate([rng.normal(0, noise, 3), [0, 0, 0, 0]]) for k, v in boxes.items()}
+        d, s = static_demo(f"board_{i}", boxes["box_here"][:3] + [0, 0, 0.02], boxes)
         demos.append(d)
         segs.append([s])
-    _, dec = detect_frames(demos, segmentation_of(demos, segs))
+    return demos, segmentation_of(demos, segs)
+
+
+def test_parts_of_one_rigid_body_hold_one_cluster_named_by_the_nearest_part():
+    """Parts of one rigid body (three checkboxes on a board the demonstrations move and turn)
+    hold the same cluster: decided by the cluster, not a tie; the nearest part names it."""
+    from lfd_frames.detection import rigid_bodies
+
+    demos, seg = _board_set(moves=0.2, yaw_step=0.4, noise=0.002)
+    assert rigid_bodies(demos, candidate_frames(demos), 0.05) == {b: frozenset({"box_far", "box_here", "box_mid"})
+                                                                  for b in ("box_far", "box_here", "box_mid")}
+    _, dec = detect_frames(demos, seg)
     assert [x.coordinate_frame for x in dec] == ["box_here"] * 3
-    assert all(x.tie and "nearest" in x.reason for x in dec)
+    assert all(not x.tie and x.decided_by == "cluster" for x in dec)
+    assert all("parts of one rigid body" in x.reason and "nearest" in x.reason for x in dec)
+
+
+def test_a_body_the_demonstrations_never_moved_gives_no_evidence_and_stays_a_tie():
+    """The same board, never moved between demonstrations: its parts' constant relative pose is
+    no evidence (two objects that stood still would look the same), so the tie is reported."""
+    from lfd_frames.detection import rigid_bodies
+
+    demos, seg = _board_set(moves=0.0, noise=0.002)
+    assert rigid_bodies(demos, candidate_frames(demos), 0.05) == {}
+    _, dec = detect_frames(demos, seg)
+    assert [x.coordinate_frame for x in dec] == ["box_here"] * 3
+    assert all(x.tie and x.decided_by == "tie" and "nearest" in x.reason for x in dec)
+
+
+def test_parts_that_slide_on_the_body_are_not_rigid():
+    """One checkbox that moves on the board by 3 cm in one demonstration is not part of the body."""
+    from lfd_frames.detection import rigid_bodies
+
+    demos, _ = _board_set(moves=0.2)
+    d = demos[1]
+    j = d.object_ids.index("box_far")
+    d.object_poses[:, j, 0] += 0.03
+    bodies = rigid_bodies(demos, candidate_frames(demos), 0.05)
+    assert bodies == {b: frozenset({"box_here", "box_mid"}) for b in ("box_here", "box_mid")}
 
 
 def test_segments_decided_per_arm():
