@@ -185,7 +185,18 @@ def test_trajectories_stop_reset_and_refusals(ros_node, start_node):
     assert fut.done(), "the teacher did not end when stopped"   # (a whole demonstration takes about 15 s)
     assert not fut.result().success and "stopped" in fut.result().message
     assert arms and all(a.data == 0 for a in arms)
-    q_held = q_now(left)
+    q_stop = q_now(left)
+    # the arm was moving when stopped: it comes to rest where it was (the hold's overshoot is
+    # physics; how long that takes in wall time depends on the machine's load) and stays there
+    q_held, rest_by = q_stop, time.monotonic() + 10
+    while time.monotonic() < rest_by:
+        _collect(ros_node, 0.2, None)
+        q_next = q_now(left)
+        still = np.abs(q_next - q_held).max() < 0.002
+        q_held = q_next
+        if still:
+            break
+    np.testing.assert_allclose(q_held, q_stop, atol=0.05)
     _collect(ros_node, 0.5, None)
     np.testing.assert_allclose(q_now(left), q_held, atol=0.01)
 
