@@ -322,7 +322,7 @@ class Pr2Sim:
             pb.stepSimulation(physicsClientId=self._cid)
             self._steps += 1
             self._update_grasps()
-            for hook in self._step_hooks:
+            for hook in tuple(self._step_hooks):     # a hook may remove itself (or another thread add one)
                 hook(self)
 
     # -- joints ---------------------------------------------------------------------------------

@@ -19,8 +19,12 @@ is tight"), arm A being the arm on the leg's side, B the other:
    until it slides in");
 3. ``switch_arms``: B grasps the top of the leg from above; A lets go, backs off and
    ``hold_tabletop``: presses on the tabletop beside the hole;
-4. ``screw``: B turns its hand clockwise in half turns about the hole's axis (mostly a wrist
-   roll), following the thread down, until the leg is tight; ``release``: B opens and both arms return home.
+4. ``screw``: B turns its hand clockwise about the hole's axis (mostly a wrist roll) in one
+   continuous twist, from rest to rest, following the thread down, until the leg is tight (the
+   rest of the thread and 10 deg more; if the tabletop turned with the leg and it is not tight
+   yet, a short turn for what is left); while it turns the hand gives way to the leg's pull
+   across its axis (corrected every 0.1 s within the motion, ``_TwistServo``); ``release``: B
+   opens and both arms return home.
 
 Person-like variation from ``rng``: speeds, approach heights, the grasp offset along the leg, the
 first touch-down error at the hole, the spiral's phase, the turning speed, where A holds the top.
@@ -59,7 +63,9 @@ SHOULDER_Y = 0.188          # shoulder pan axes at torso (0, +-0.188)
 SEARCH_GROWTH = 0.0025      # m of spiral radius per revolution
 SEARCH_MAX_RADIUS = 0.014
 HALF_TURN = np.pi
-TIGHT_OVERTURN = np.radians(10.0)   # rad: how far the last turn goes past tight (the hand slips a little)
+TIGHT_OVERTURN = np.radians(10.0)   # rad: how far the twist goes past tight (the hand slips a little)
+FINISH_TURNS = 2            # short turns at most after the twist if the leg is not tight yet
+FINISH_OVERTURN = np.radians(4.0)   # rad: how far such a short turn goes past tight (nearly there, turned gently)
 
 
 class _Ctx:
@@ -534,16 +540,39 @@ def _axis_rotation(axis, angle) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * (K @ K)
 
 
-def _turn_about_hole(ctx, b, turn: float, duration: float) -> ArmMotion:
-    """One turn of the screwing hand by ``turn`` rad clockwise (seen from above) about the hole's
-    axis, following the thread down by ``PITCH * turn / 2 pi``, and straightening the leg onto
-    that axis on the way if it leans: the hand, and the leg fixed in it, turn about the axis the
-    screw turns about, as a person's hand follows the leg and keeps it upright. (Rolling the wrist
-    about its own axis instead turned the leg about a line a few mm beside the hole's when the
-    hand took the leg off its centre: the hand pulled the pinned leg sideways every turn, the leg
-    pushed the pads open (measured 0.038 -> 0.063 m in configuration 8) and the hand drifted off
-    the leg's axis by up to 10 mm, more each turn; a leg leaning 1-2 deg was snapped upright when
-    the thread started to hold it (``table_assembly.STAND_DEPTH``) and jerked the hand 16 mm.)"""
+def _twist_profile(rng, turn: float, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """The screwing's angle profile: ``(times, fraction)`` at ``RATE``, the fraction of ``turn``
+    done rising from 0 to 1 with no stop on the way. The turning speed rises smoothly from rest
+    (a C2 ramp, 0.4-0.7 s), stays near a person's steady cruise and falls to rest at the end over
+    a longer ramp (the last 0.9-1.2 s: a person slows down as the leg goes tight); the cruise is a
+    half turn every 1.0-1.4 s (the speed of the old half turns), drawn once per demonstration, and
+    modulated by up to +-15 % over a period of 1.5-3 s (a person's hand does not turn at a constant
+    rate), so it never comes near a stop between the ramps."""
+    cruise = np.pi / rng.uniform(1.0, 1.4) * speed          # rad/s
+    up, down = rng.uniform(0.4, 0.7) / speed, rng.uniform(0.9, 1.2) / speed
+    amp, period, phase = rng.uniform(0.05, 0.15), rng.uniform(1.5, 3.0) / speed, rng.uniform(0, 2 * np.pi)
+    duration = max(turn / cruise + 0.5 * (up + down), 1.1 * (up + down))   # each C2 ramp loses half its cruise
+    scale = min(1.0, duration / (up + down))                   # a short turn: both ramps shortened alike
+    up, down = up * scale, down * scale
+    n = max(3, int(np.ceil(duration * RATE)) + 1)
+    t = np.linspace(0.0, duration, n)
+    u = np.clip(np.minimum(t / up, (duration - t) / down), 0.0, 1.0)
+    v = u * u * u * (10 - 15 * u + 6 * u * u) * (1 + amp * np.sin(2 * np.pi * t / period + phase))
+    frac = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+    return t, frac / frac[-1]
+
+
+def _turn_about_hole(ctx, b, turn: float, times: np.ndarray, frac: np.ndarray) -> tuple[ArmMotion, "_TwistServo"]:
+    """The screwing hand turning by ``turn`` rad clockwise (seen from above) about the hole's axis,
+    ``frac`` of it at ``times``, following the thread down by ``PITCH * turn / 2 pi``, and
+    straightening the leg onto that axis on the way if it leans: the hand, and the leg fixed in
+    it, turn about the axis the screw turns about, as a person's hand follows the leg and keeps it
+    upright. (Rolling the wrist about its own axis instead turned the leg about a line a few mm
+    beside the hole's when the hand took the leg off its centre: the hand pulled the pinned leg
+    sideways every turn, the leg pushed the pads open (measured 0.038 -> 0.063 m in configuration
+    8) and the hand drifted off the leg's axis by up to 10 mm, more each turn; a leg leaning 1-2
+    deg was snapped upright when the thread started to hold it (``table_assembly.STAND_DEPTH``)
+    and jerked the hand 16 mm.)"""
     screw = ctx.sim.table_assembly.screw
     poses_now = ctx.poses()
     top, leg0 = poses_now[ta.TABLETOP_ID], poses_now[ta.LEG_ID]
@@ -560,14 +589,13 @@ def _turn_about_hole(ctx, b, turn: float, duration: float) -> ArmMotion:
     c_angle = float(np.arctan2(np.linalg.norm(c_axis), z @ n))
     if np.linalg.norm(c_axis) < 1e-9:
         c_axis, c_angle = np.array([1.0, 0, 0]), 0.0
-    steps = max(2, int(np.ceil(duration * RATE)) + 1)
-    s = np.linspace(0, 1, steps)
-    s = s * s * s * (10 - 15 * s + 6 * s * s)
+    steps = len(times)
+    straighten = np.clip(frac / min(1.0, HALF_TURN / turn), 0.0, 1.0)   # upright within the first half turn
     poses = np.empty((steps, 7))
-    for i, si in enumerate(s):
+    for i, (si, ci) in enumerate(zip(frac, straighten)):
         R = _axis_rotation(n, -si * turn)            # clockwise seen from above: about -n
-        Rl = R @ _axis_rotation(c_axis, si * c_angle) @ Rl0
-        tip = hole + R @ (tip0 + si * (tip_on_axis - tip0) - hole) - n * ta.PITCH * si * turn / (2 * np.pi)
+        Rl = R @ _axis_rotation(c_axis, ci * c_angle) @ Rl0
+        tip = hole + R @ (tip0 + ci * (tip_on_axis - tip0) - hole) - n * ta.PITCH * si * turn / (2 * np.pi)
         leg = np.concatenate([tip - Rl @ screw.tip_in_leg, matrix_to_quat(Rl)])
         poses[i] = pose_compose(leg, tool_in_leg)
     q0 = ctx.q(b)
@@ -578,31 +606,181 @@ def _turn_about_hole(ctx, b, turn: float, duration: float) -> ArmMotion:
                            f"({tr.pos_err[i] * 1000:.1f} mm, {tr.rot_err[i]:.1f} deg off at {i}/{steps}, turn {turn:.2f})")
     q = tr.q.copy()
     q[0] = q0
-    times = np.linspace(0, duration, steps)
-    return ctx._timed(ArmMotion(arm=b, times=times, q=q, gripper=np.zeros(steps), poses=poses,
-                                steps=[("screw", 0.0, duration)]))
+    m = ArmMotion(arm=b, times=np.asarray(times, float), q=q, gripper=np.zeros(steps), poses=poses,
+                  steps=[("screw", 0.0, float(times[-1]))])
+    servo = _TwistServo(ctx, m, tool_in_leg)
+    ctx._timed(m)
+    return m, servo
+
+
+SERVO_PERIOD = 0.1      # s between the screwing hand's corrections (sim time)
+SERVO_GAIN = 0.5        # of the strain taken up at each correction
+SERVO_HORIZON = 0.6     # s of the twist re-solved at each correction (the rest is shifted with it)
+SERVO_BLEND = 0.1       # s over which a correction is blended in (the command stays continuous)
+
+
+class _TwistServo:
+    """The screwing hand's feedback while it turns, without stopping: a person turning a leg feels
+    it pull in the hand and gives way, so that the hand stays where the leg is, and only turns it.
+    While the motion runs (a hook after every physics step of ``ctx.sim``), every
+    ``SERVO_PERIOD`` s the hand's strain on the leg is measured: the hand's pose against where the
+    grasp (``tool_in_leg`` when the twist was planned) puts it on the leg as the leg is now, across
+    the leg's axis and less the turn about it (that is what drives the screw and the thread).
+    ``SERVO_GAIN`` of it, and of the leg's lean off the hole's present axis (:meth:`lean`), is added to
+    a correction of the planned hand path (a shift and a tilt), the next ``SERVO_HORIZON`` s of the
+    corrected path are solved by IK from the present command and blended in over ``SERVO_BLEND``
+    s, and the rest of the trajectory is shifted by the same joint offset, so the motion's timing,
+    and its one speed profile, do not change. (One twist planned once at the start kept to the
+    hole's axis as it was then while the tabletop tipped and sank under the pressing and turning
+    hands (6-9 deg, ~12 mm in ta_01's configuration): in configuration 8 at 1.6x the leg pushed
+    the pads 3.7 mm open while turning and 7.4 mm as it went tight, and the hand went 7.4 mm off
+    the leg's axis (with this feedback: 0.2 mm while turning, 2.3 mm at tight, where the hand slips
+    on the tight leg, and 1.8 mm off the axis); the half-turn teacher before
+    2026-12-24 re-planned every half turn, from rest, about the present hole. Following the
+    tabletop's measured motion instead is unstable: the hand's pull tips the tabletop up, the hand
+    follows it, and pulls on: it lifted the tabletop 4-10 cm and moved it 13-17 cm in configuration 8.)
+
+    It acts only on the trajectory made from its motion (recognised when it starts: the same
+    points) and detaches itself once that trajectory ends or is replaced (``hold``, a stop, the
+    next motion); the teacher detaches it when it plans the next motion."""
+
+    def __init__(self, ctx, motion: ArmMotion, tool_in_leg):
+        self.ctx, self.arm = ctx, int(motion.arm)
+        self.times = np.asarray(motion.times, float).copy()       # relative to the motion's start
+        self.q_end = motion.q[-1].copy()
+        self.poses = motion.poses
+        self.tool_in_leg = np.asarray(tool_in_leg, float)
+        self.shift, self.tilt = np.zeros(3), np.eye(3)           # the correction of the planned path
+        self.t0 = None          # sim time the motion started
+        self.traj = None        # the simulator's trajectory this servo follows
+        self.next_at = None
+
+    def attach(self) -> None:
+        self.ctx.sim._step_hooks.append(self)
+
+    def detach(self) -> None:
+        hooks = self.ctx.sim._step_hooks
+        if self in hooks:
+            hooks.remove(self)
+
+    def strain(self) -> tuple[np.ndarray, np.ndarray]:
+        """(shift, rotation vector) from the hand as it is to the hand where the grasp puts it on
+        the leg as it is, without the part of the rotation about the leg's axis."""
+        tool, leg = self.ctx.tool(self.arm), self.ctx.poses()[ta.LEG_ID]
+        ideal = pose_compose(leg, self.tool_in_leg)
+        R = quat_to_matrix(ideal[3:]) @ quat_to_matrix(tool[3:]).T
+        angle = float(np.arccos(np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)))
+        w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+        w = w * (angle / (2 * np.sin(angle))) if angle > 1e-9 else 0.5 * w
+        a = _leg_axis(leg)
+        d = ideal[:3] - tool[:3]
+        return d - (d @ a) * a, w - (w @ a) * a
+
+    def lean(self) -> tuple[np.ndarray, np.ndarray]:
+        """(shift, rotation) of the hand that turns the leg about its screw's tip by ``SERVO_GAIN``
+        of the way from its axis onto the hole's axis as it is now (the tabletop tips under the
+        hands: until the thread holds the leg upright, at ``table_assembly.STAND_DEPTH``, the leg
+        kept the hole's old axis, and the thread snapped it onto the new one at 2.5 turns: the pads
+        were pushed 2.3-2.5 mm open and the hand went 3.1-4.4 mm off the leg's axis, measured at 1x
+        in configurations 2 and 4, and 4 mm open in a ta_04 recorded so; with it, 0.1-0.2 mm until
+        the leg is tight)."""
+        poses = self.ctx.poses()
+        leg, top = poses[ta.LEG_ID], poses[ta.TABLETOP_ID]
+        a, n = _leg_axis(leg), quat_to_matrix(top[3:])[:, 2]
+        v = np.cross(a, n)
+        s = float(np.linalg.norm(v))
+        if s < 1e-9:
+            return np.zeros(3), np.eye(3)
+        R = _axis_rotation(v, SERVO_GAIN * float(np.arctan2(s, a @ n)))
+        tip = leg[:3] + quat_to_matrix(leg[3:]) @ self.ctx.sim.table_assembly.screw.tip_in_leg
+        tool = self.ctx.tool(self.arm)[:3]
+        return (R - np.eye(3)) @ (tool - tip), R
+
+    def __call__(self, sim) -> None:
+        tr = sim._traj[self.arm]
+        if self.t0 is None:
+            if tr is None or len(tr.times) != len(self.times) or not np.allclose(tr.q[-1], self.q_end) \
+                    or not np.allclose(tr.times, self.times):
+                return
+            self.t0, self.traj, self.next_at = tr.t0, tr, tr.t0 + SERVO_PERIOD
+            return
+        if tr is not self.traj:
+            self.detach()
+            return
+        now = sim.time
+        if now < self.next_at - 1e-9:
+            return
+        self.next_at += SERVO_PERIOD
+        tau = now - self.t0
+        ahead = np.flatnonzero(self.times > tau + 1e-6)
+        h = ahead[self.times[ahead] <= tau + SERVO_HORIZON]
+        if len(h) < 2:
+            return
+        d, w = self.strain()
+        lean_shift, lean_turn = self.lean()
+        shift = self.shift + SERVO_GAIN * d + lean_shift
+        angle = float(np.linalg.norm(w))
+        tilt = lean_turn @ (_axis_rotation(w, SERVO_GAIN * angle) if angle > 1e-9 else np.eye(3)) @ self.tilt
+        targets = np.array([np.concatenate([pose[:3] + shift, matrix_to_quat(tilt @ quat_to_matrix(pose[3:]))])
+                            for pose in self.poses[h]])
+        q_now = tr.sample(now)[0]
+        ik = self.ctx.kin.ik_trajectory(self.arm, targets, q_now, pos_tol=0.001, rot_tol_deg=0.5)
+        if not ik.all_ok:          # out of reach: this correction is left out, the motion goes on
+            return
+        self.shift, self.tilt = shift, tilt
+        q_old = np.array([tr.sample(self.t0 + t)[0] for t in self.times[ahead]])
+        r = np.clip((self.times[h] - tau) / SERVO_BLEND, 0.0, 1.0)
+        r = r * r * (3 - 2 * r)
+        q_new = q_old.copy()
+        k = len(h)
+        q_new[:k] = q_old[:k] + r[:, None] * (ik.q - q_old[:k])
+        q_new[k:] = q_old[k:] + (q_new[k - 1] - q_old[k - 1])
+        times = np.concatenate([[0.0], self.times[ahead] - tau])
+        sim.set_trajectory(self.arm, times, np.vstack([q_now, q_new]), np.zeros(len(times)))
+        self.traj = sim._traj[self.arm]
 
 
 def _screw_in(ctx, b) -> Iterator[ArmMotion]:
-    """Half turns of the hand clockwise seen from above about the hole's axis (the wrist roll
-    doing most of it), the hand following the thread down by half the pitch each, until the leg
-    is tight (:func:`_turn_about_hole`).
-    The last turn stops just past tight (the rest of the thread plus ``TIGHT_OVERTURN``), as a
-    person stops turning when it is tight: turning a tight leg on by up to a half turn swung the
-    tabletop with it (the pads drag it by friction; measured: 24 cm, off the table)."""
-    sim, rng = ctx.sim, ctx.rng
-    screw = sim.table_assembly.screw
-    half = rng.uniform(1.0, 1.4) / ctx.speed
-    for _ in range(int(2 * ta.TURNS_TO_TIGHT) + 6):
+    """One continuous twist of the hand clockwise seen from above about the hole's axis (the
+    wrist roll doing most of it), as a person turns the PR2's wrist ("the continuous twisting
+    required to screw a piece in", thesis Sec. 5.2; Fig. 5.3 has the screwing as one segment):
+    from the present state, the rest of the thread plus ``TIGHT_OVERTURN`` in one motion, the hand
+    following the thread down by the pitch per turn (:func:`_turn_about_hole`), the speed rising
+    from rest, cruising with a person's variation and falling to rest once (:func:`_twist_profile`).
+    It stops just past tight, as a person stops turning when it is tight: turning a tight leg on
+    by up to a half turn swung the tabletop with it (the pads drag it by friction; measured: 24
+    cm, off the table; a twist planned 25 deg further moved it 8 cm in configuration 8).
+    Closed-loop where it matters: while it turns, the hand gives way to the leg's pull across its
+    axis (:class:`_TwistServo`, corrections every 0.1 s blended into the running motion, so it
+    stays one motion), so the pads stay on the leg as the tabletop tips and sinks; the twist is
+    planned from the screw's depth when it starts; if the tabletop turned with the leg on the way (the thread then lags the hand: measured 0.00-0.07
+    turns in the 8 demonstration configurations), the leg is not tight at the end and the hand
+    turns on by what is left (``FINISH_TURNS`` at most, each again from rest to rest), as a person
+    gives the last bit of a turn when it is not tight yet; a screw that came out of the hole or a
+    leg not tight then is a failed demonstration (``TeacherError``). (Until 2026-12-24 the teacher
+    turned in half turns, each from rest to rest, and the segmentation learned a half-turn / pause
+    loop whose goals, 180 deg away, were ambiguous: notes/issue-13-s6.)"""
+    screw = ctx.sim.table_assembly.screw
+    for k in range(1 + FINISH_TURNS):
         if screw.state.tight:
             return
         if not screw.state.engaged:
-            raise TeacherError("table_assembly: the screw came out of the hole while turning")
-        rest = 2 * np.pi * max(screw.screw_length - screw.state.depth, 0.0) / ta.PITCH + TIGHT_OVERTURN
-        turn = min(HALF_TURN, rest)
-        yield _turn_about_hole(ctx, b, turn, max(half * turn / HALF_TURN, 0.4 / ctx.speed))
+            raise TeacherError("table_assembly: the screw came out of the hole while turning" if k
+                               else "table_assembly: the screw is not in the hole when the screwing starts")
+        turn = 2 * np.pi * max(screw.screw_length - screw.state.depth, 0.0) / ta.PITCH + (FINISH_OVERTURN if k else TIGHT_OVERTURN)
+        if k and turn > HALF_TURN:
+            raise TeacherError(f"table_assembly: the thread lags the twist by {turn / (2 * np.pi):.2f} turns")
+        times, frac = _twist_profile(ctx.rng, turn, ctx.speed)
+        motion, servo = _turn_about_hole(ctx, b, turn, times, frac)
+        servo.attach()
+        try:
+            yield motion
+        finally:
+            servo.detach()
+    if not screw.state.engaged:
+        raise TeacherError("table_assembly: the screw came out of the hole while turning")
     if not screw.state.tight:
-        raise TeacherError(f"table_assembly: the leg is not tight after {screw.state.turns:.1f} turns")
+        raise TeacherError(f"table_assembly: the leg is not tight after {screw.state.turns:.2f} turns")
 
 
 def _release(ctx, a, b) -> Iterator[ArmMotion]:

@@ -96,9 +96,13 @@ def ta_configurations():
 
 def test_the_screwing_hand_turns_the_leg_about_the_hole_and_keeps_its_grip():
     """Demonstration configuration 8, teacher seed 36 (bag ta_06): the right hand takes the top of
-    the leg 1-2 mm off the leg's axis. Its half turns go about the hole's axis, so the pads stay on
-    the leg (the opening within 3.5 mm of the grasp's) and the hand within 3.5 mm of the leg's
-    axis through all the screwing (measured at this speed: 2.5 and 2.4 mm). Rolling the wrist
+    the leg 1-2 mm off the leg's axis. Its one twist goes about the hole's axis and the hand gives
+    way to the leg's pull across its axis while it turns, so the pads stay on the leg (the opening
+    within 3.5 mm of the grasp's) and the hand within 3.5 mm of the leg's axis through all the
+    screwing (measured at this speed: 2.3 and 1.8 mm, the opening 0.2 mm until the hand slips on
+    the tight leg; the half-turn teacher, re-planned from rest every half turn: 2.5 and 2.4 mm;
+    the one twist without the hand giving way: 7.4 and 7.4 mm, as the tabletop tipped and sank
+    under it). Rolling the wrist
     about its own axis pulled the pinned leg sideways every turn: the leg pushed the pads open
     (5.7 mm here, 25 mm at 1x: 0.038 -> 0.063 m), the hand drifted 5.7 mm (1x: 10 mm) off the
     leg's axis, and the recorded gripper signal cut the screwing into pieces."""
@@ -126,6 +130,40 @@ def test_the_screwing_hand_turns_the_leg_about_the_hole_and_keeps_its_grip():
     assert grasped is not None and len(openings) > 100
     assert max(abs(o - grasped) for o in openings) < 0.0035, (grasped, min(openings), max(openings))
     assert max(off_axis) < 0.0035, max(off_axis)
+
+
+def test_the_screwing_is_one_continuous_twist_that_ends_tight():
+    """Demonstration configuration 4 (teacher seed 34): the right hand screws the leg in with one
+    motion, turning the whole thread (4 turns and 10 deg) without a stop: once the wrist roll has
+    sped up it stays above a third of its peak speed until it slows down at the end, and the leg is
+    tight when it ends (the thesis' "continuous twisting required to screw a piece in", Sec. 5.2).
+    (The half-turn teacher before 2026-12-24 made 9 motions here, each from rest to rest.)"""
+    _, configs = load_configurations(ta_configurations())
+    with Pr2Sim(SCENE.with_object_poses(configs[3]), seed=31) as sim:
+        roll, screws, n_hooks = [], [], []
+        hooks = list(sim._step_hooks)
+        for m in table_assembly_motions(sim, 34, speed=SPEED):
+            screwing = m.steps[0][0] == "screw"
+            if screwing:
+                screws.append(m)
+            sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper,
+                        on_step=(lambda s: roll.append(s.arm_positions(1)[6]) or n_hooks.append(len(s._step_hooks)))
+                        if screwing else None)
+            if screwing:
+                assert sim.table_assembly.screw.state.tight, sim.table_assembly.screw.state.events
+        assert sim._step_hooks == hooks          # the hand's feedback (a step hook) ran only while it turned
+        sim.step(240)
+        assert ta.judge(sim).success, ta.judge(sim)
+        dt = sim.dt
+    assert len(screws) == 1, [round(m.duration, 2) for m in screws]
+    assert n_hooks[0] == len(hooks) + 1 and n_hooks[-1] == len(hooks)   # attached while turning, then gone
+    roll = np.asarray(roll)
+    speed = np.abs(np.diff(roll)) / dt
+    fast = np.flatnonzero(speed > 0.5 * speed.max())
+    i0, i1 = fast[0], fast[-1]
+    assert speed[i0:i1 + 1].min() > speed.max() / 3, (speed[i0:i1 + 1].min(), speed.max())
+    assert abs(roll[i1] - roll[i0]) / (2 * np.pi) > 3.5       # nearly all of it at speed
+    assert 3.95 < abs(roll[-1] - roll[0]) / (2 * np.pi) < 4.2
 
 
 def test_a_closer_end_just_beyond_a_top_down_reach_is_grasped_with_the_hand_leaning_out():

@@ -4,10 +4,10 @@ rosbag2_bagfile_information:
   relative_file_paths:
   - ta_05.mcap
   duration:
-    nanoseconds: 45262500000
+    nanoseconds: 45100000000
   starting_time:
-    nanoseconds_since_epoch: 214700000000
-  message_count: 930
+    nanoseconds_since_epoch: 205741666667
+  message_count: 920
   topics_with_message_count:
   - topic_metadata:
       name: /fiducials
@@ -22,14 +22,14 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 453
+    message_count: 452
   - topic_metadata:
       name: /lfd/active_arm
       type: std_msgs/msg/UInt8
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_6138bd83d8c3569cb80a667db03cfc1629f529fee79d944c39c34e352e72f010
-    message_count: 248
+    message_count: 239
   - topic_metadata:
       name: /lfd/demonstration
       type: lfd_msgs/msg/Demonstration
@@ -42,17 +42,17 @@ rosbag2_bagfile_information:
   files:
   - path: ta_05.mcap
     starting_time:
-      nanoseconds_since_epoch: 214700000000
+      nanoseconds_since_epoch: 205741666667
     duration:
-      nanoseconds: 45262500000
-    message_count: 930
+      nanoseconds: 45100000000
+    message_count: 920
   custom_data:
     lfd.demo_id: ta_05
     lfd.task_name: table_assembly
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
     lfd.initial_arm: '0'
-    lfd.start_ns: '214720833333'
+    lfd.start_ns: '205741666667'
     lfd.is_correction: 'false'
     lfd.object_ids: tabletop,leg
     lfd.state: complete

@@ -4,10 +4,10 @@ rosbag2_bagfile_information:
   relative_file_paths:
   - ta_06.mcap
   duration:
-    nanoseconds: 49137500000
+    nanoseconds: 45820833333
   starting_time:
-    nanoseconds_since_epoch: 261483333333
-  message_count: 1012
+    nanoseconds_since_epoch: 252441666667
+  message_count: 937
   topics_with_message_count:
   - topic_metadata:
       name: /fiducials
@@ -15,21 +15,21 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-    message_count: 248
+    message_count: 231
   - topic_metadata:
       name: /joint_states
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 492
+    message_count: 459
   - topic_metadata:
       name: /lfd/active_arm
       type: std_msgs/msg/UInt8
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_6138bd83d8c3569cb80a667db03cfc1629f529fee79d944c39c34e352e72f010
-    message_count: 271
+    message_count: 246
   - topic_metadata:
       name: /lfd/demonstration
       type: lfd_msgs/msg/Demonstration
@@ -42,17 +42,17 @@ rosbag2_bagfile_information:
   files:
   - path: ta_06.mcap
     starting_time:
-      nanoseconds_since_epoch: 261483333333
+      nanoseconds_since_epoch: 252441666667
     duration:
-      nanoseconds: 49137500000
-    message_count: 1012
+      nanoseconds: 45820833333
+    message_count: 937
   custom_data:
     lfd.demo_id: ta_06
     lfd.task_name: table_assembly
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
     lfd.initial_arm: '0'
-    lfd.start_ns: '261483333333'
+    lfd.start_ns: '252462500000'
     lfd.is_correction: 'false'
     lfd.object_ids: tabletop,leg
     lfd.state: complete
