@@ -824,3 +824,36 @@ def test_sigterm_on_lfd_test_lets_pytest_stop_the_nodes_its_tests_started(tmp_pa
     assert not alive, "the node process the test started was left running"
     lines = [x for x in err.splitlines() if x.strip()]
     assert proc.returncode == 143 and lines and lines[-1] == "lfd test: terminated", err
+
+
+class _LossyClient:
+    """A service client whose first ``lost`` requests are answered by nobody (the response Fast DDS
+    drops when the server has not matched the client's reader yet); later copies are answered."""
+
+    srv_name = "/lossy"
+
+    def __init__(self, lost: int):
+        self.lost, self.sent = lost, 0
+
+    def wait_for_service(self, timeout_sec=None):
+        return True
+
+    def call_async(self, request):
+        from rclpy.task import Future
+
+        self.sent += 1
+        f = Future()
+        if self.sent > self.lost:
+            f.set_result(f"answer to copy {self.sent}")
+        return f
+
+
+def test_call_service_resends_an_idempotent_request_whose_answer_was_lost(ros_node):
+    from lfd_executive.processes import call_service
+
+    client = _LossyClient(lost=2)
+    assert call_service(ros_node, client, object(), timeout=10, resend_after=0.2) == "answer to copy 3"
+    with pytest.raises(TimeoutError, match="did not answer in 1 s"):
+        call_service(ros_node, _LossyClient(lost=1), object(), timeout=1)     # without resend_after: one copy only
+    with pytest.raises(TimeoutError, match=r"\(\d+ copies sent\)"):
+        call_service(ros_node, _LossyClient(lost=100), object(), timeout=1, resend_after=0.3)

@@ -31,8 +31,10 @@ def test_a_node_process_answers_over_dds(ros_node, start_node):
     demo = _demo()
     labels = np.repeat([0, 1], 10)
     seg = Segmentation([DemoLabels("smoke", ARM_LEFT, labels, segments_from_labels(labels, "smoke", ARM_LEFT))], 2, -1.0, 7)
+    # (a client made just before its first call: resent after 5 s without an answer, see call_service;
+    # detect_frames is idempotent)
     res = call_service(ros_node, client, DetectFrames.Request(demonstrations=[demonstration_to_msg(demo)],
-                                                              segmentation=segmentation_to_msg(seg)))
+                                                              segmentation=segmentation_to_msg(seg)), resend_after=5.0)
     assert res.success, res.message
     # Each motion category is seen once: no cluster can form, so every segment gets 'none' (thesis 4.4.3).
     assert [s.coordinate_frame for d in res.segmentation.demos for s in d.segments] == ["none", "none"]

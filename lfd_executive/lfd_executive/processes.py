@@ -183,14 +183,35 @@ def stop_all(timeout: float = 10.0, only=None) -> list[str]:
     return [p.executable for p in procs]
 
 
-def call_service(node, client, request, timeout: float = 60.0):
-    """Call a service and wait for the answer, spinning ``node`` (a single-threaded caller)."""
+def call_service(node, client, request, timeout: float = 60.0, resend_after: float | None = None):
+    """Call a service and wait for the answer, spinning ``node`` (a single-threaded caller).
+
+    ``resend_after`` (s, for idempotent requests only): send the request again after that long
+    without an answer, and take the first answer to any copy. Fast DDS drops a response when the
+    server has not matched the client's response reader within 100 ms of the request (the server
+    logs "failed to send response (timeout)"), which happens for a client created just before its
+    first call on a loaded machine; learning_node's stage clients resend the same way.
+    """
     import rclpy
 
     if not client.wait_for_service(timeout_sec=min(timeout, 30.0)):
         raise TimeoutError(f"service {client.srv_name} not available")
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    if not future.done():
-        raise TimeoutError(f"service {client.srv_name} did not answer in {timeout:.0f} s")
-    return future.result()
+    if resend_after is None:
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+        if not future.done():
+            raise TimeoutError(f"service {client.srv_name} did not answer in {timeout:.0f} s")
+        return future.result()
+    deadline = time.monotonic() + timeout
+    futures, sent_at = [client.call_async(request)], time.monotonic()
+    while True:
+        done = [f for f in futures if f.done()]
+        if done:
+            return done[0].result()
+        now = time.monotonic()
+        if now >= deadline:
+            raise TimeoutError(f"service {client.srv_name} did not answer in {timeout:.0f} s ({len(futures)} copies sent)")
+        if now - sent_at >= resend_after:
+            futures.append(client.call_async(request))
+            sent_at = now
+        rclpy.spin_once(node, timeout_sec=0.05)
