@@ -196,12 +196,6 @@ def call_service(node, client, request, timeout: float = 60.0, resend_after: flo
 
     if not client.wait_for_service(timeout_sec=min(timeout, 30.0)):
         raise TimeoutError(f"service {client.srv_name} not available")
-    if resend_after is None:
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-        if not future.done():
-            raise TimeoutError(f"service {client.srv_name} did not answer in {timeout:.0f} s")
-        return future.result()
     deadline = time.monotonic() + timeout
     futures, sent_at = [client.call_async(request)], time.monotonic()
     while True:
@@ -210,8 +204,9 @@ def call_service(node, client, request, timeout: float = 60.0, resend_after: flo
             return done[0].result()
         now = time.monotonic()
         if now >= deadline:
-            raise TimeoutError(f"service {client.srv_name} did not answer in {timeout:.0f} s ({len(futures)} copies sent)")
-        if now - sent_at >= resend_after:
+            copies = f" ({len(futures)} copies sent)" if len(futures) > 1 else ""
+            raise TimeoutError(f"service {client.srv_name} did not answer in {timeout:.0f} s{copies}")
+        if resend_after is not None and now - sent_at >= resend_after:
             futures.append(client.call_async(request))
             sent_at = now
-        rclpy.spin_once(node, timeout_sec=0.05)
+        rclpy.spin_once(node, timeout_sec=min(0.05, deadline - now))

@@ -187,14 +187,15 @@ def rigid_bodies(demos: Sequence[Demonstration], frames: Sequence[str], moved_at
 
     Frames a and b are one body when every demonstration has both, their relative pose
     ``a^-1 b`` stays within ``RIGID_TOLERANCE`` of its median position and within
-    ``RIGID_ANGLE_TOLERANCE`` of one of its orientations over all steps of all demonstrations, and a's position at the first step differs between two
-    demonstrations by more than ``moved_at_least`` (m): the evidence that they move together.
+    ``RIGID_ANGLE_TOLERANCE`` of one of its orientations over all steps of all demonstrations,
+    and both positions at the first step differ between two demonstrations by more than
+    ``moved_at_least`` (m): the evidence that they move together.
     Bodies are the connected sets of that relation, and every pair in a body must satisfy it."""
     from lfd_data.geometry import pose_relative, quat_angle
 
-    objects = [f for f in frames if f not in RESERVED_FRAMES and all(f in d.object_ids for d in demos)]
     if len(demos) < 2:
         return {}
+    objects = [f for f in frames if f not in RESERVED_FRAMES and all(f in d.object_ids for d in demos)]
 
     def rigid(a: str, b: str) -> bool:
         rel = np.concatenate([pose_relative(d.object_poses[:, d.object_ids.index(a)], d.object_poses[:, d.object_ids.index(b)])
@@ -317,7 +318,7 @@ def detect_frames(demos: Sequence[Demonstration], segmentation: Segmentation,
 
 
 def _decide(ref: _SegmentRef, arm: int, label: int, frames: list[str], sizes: np.ndarray, group_size: int,
-            object_pose_at: str, bodies: dict[str, frozenset[str]] | None = None) -> FrameDecision:
+            object_pose_at: str, bodies: dict[str, frozenset[str]]) -> FrameDecision:
     seg = ref.segment
     where = f"segment {ref.segment_index} (steps {seg.start}-{seg.end}) of {ref.demo.demo_id!r}, {ARM_NAMES[arm]} arm, motion category {label}"
     clusters = ", ".join(f"{frames[f]}={int(sizes[f])}" for f in range(len(frames)) if sizes[f] > 0)
@@ -349,7 +350,7 @@ def _decide(ref: _SegmentRef, arm: int, label: int, frames: list[str], sizes: np
     near = [f for f in still if dist[f] <= nearest + NEAR_TOLERANCE]
     f = near[0]  # candidate order among the equally still, equally near frames
     decision.coordinate_frame = frames[f]
-    body = (bodies or {}).get(frames[tied[0]])
+    body = bodies.get(frames[tied[0]])
     one_body = body is not None and all(frames[g] in body for g in tied)
     decision.tie = not one_body
     if len(still) < len(tied):
