@@ -18,6 +18,10 @@ os.environ["ROS_DOMAIN_ID"] = _domain
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
 
+from lfd_data.dds import use_lfd_profiles  # noqa: E402
+
+use_lfd_profiles()   # this process and every node it starts: service responses wait for discovery
+
 from harness import NodeProcess  # noqa: E402
 
 

@@ -49,6 +49,9 @@ def run_graph(bags, args, model_dir: pathlib.Path) -> tuple[float, dict, float]:
 
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randrange(110, 200)))
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    from lfd_data.dds import use_lfd_profiles
+
+    use_lfd_profiles()
     rclpy.init()
     node = rclpy.create_node("bench_learning_graph")
     t_start = time.monotonic()

@@ -44,14 +44,42 @@ def spin_until(node, condition=None, timeout: float = 10.0, period: float = 0.05
     return condition() if condition is not None else True
 
 
-def send_goal(node, action_client, goal, timeout: float = 10.0, **kwargs):
+def send_goal(node, action_client, goal, timeout: float = 10.0, resend_after: float | None = None,
+              feedback_callback=None):
     """Send an action goal and spin until the server answers; returns the goal handle (``.accepted``
-    says whether it was taken) or None if no answer came within ``timeout`` s."""
+    says whether it was taken) or None if no answer came within ``timeout`` s.
+
+    ``resend_after`` (s): with neither an answer nor feedback after that long, send the goal again
+    (a new goal id; the first copy answered "accepted" is returned), for goals whose server refuses
+    a second one while one runs. A fresh client's first request has gone unanswered on the loaded
+    CI machine (CI, 2026-12-24: the segmentation node never took it), which is not what these tests test.
+    Feedback of any copy reaches ``feedback_callback``."""
+    import time
+
     import rclpy
 
-    fut = action_client.send_goal_async(goal, **kwargs)
-    rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
-    return fut.result() if fut.done() else None
+    fed = []
+
+    def on_feedback(msg):
+        fed.append(msg)
+        if feedback_callback is not None:
+            feedback_callback(msg)
+
+    deadline = time.monotonic() + timeout
+    futures, sent_at = [action_client.send_goal_async(goal, feedback_callback=on_feedback)], time.monotonic()
+    while True:
+        answers = [f.result() for f in futures if f.done()]
+        if any(a.accepted for a in answers):
+            return next(a for a in answers if a.accepted)
+        if len(answers) == len(futures):
+            return answers[0]
+        now = time.monotonic()
+        if now >= deadline:
+            return None
+        if resend_after is not None and not fed and now - sent_at >= resend_after:
+            futures.append(action_client.send_goal_async(goal, feedback_callback=on_feedback))
+            sent_at = now
+        rclpy.spin_once(node, timeout_sec=min(0.05, deadline - now))
 
 
 def cancel_and_wait(node, handle, timeout: float):

@@ -34,6 +34,7 @@ import time
 import numpy as np
 
 from lfd_data import DataError
+from lfd_data.dds import use_lfd_profiles
 from lfd_data.atomic import write_json, write_text
 
 from lfd_segmentation.config import parse_settings
@@ -110,6 +111,7 @@ class Graph:
         os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randrange(110, 200)))
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.log_dir = out / "logs"
+        use_lfd_profiles()   # this process and the node processes it starts (lfd_data.dds)
         rclpy.init()
         self.node = rclpy.create_node("lfd_demo")
         start = lambda pkg, exe, **params: NodeProcess(pkg, exe, parameters=params, log_dir=self.log_dir, cwd=str(out))  # noqa: E731

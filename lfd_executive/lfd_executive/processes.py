@@ -188,9 +188,10 @@ def call_service(node, client, request, timeout: float = 60.0, resend_after: flo
 
     ``resend_after`` (s, for idempotent requests only): send the request again after that long
     without an answer, and take the first answer to any copy. Fast DDS drops a response when the
-    server has not matched the client's response reader within 100 ms of the request (the server
-    logs "failed to send response (timeout)"), which happens for a client created just before its
-    first call on a loaded machine; learning_node's stage clients resend the same way.
+    server has not matched the client's response reader within its writer's max_blocking_time
+    (the server logs "failed to send response (timeout)"; lfd's profile raises Fast DDS' 100 ms to
+    5 s, lfd_data.dds), and a fresh client's first request has gone unanswered on the loaded CI
+    machine even so; learning_node's stage clients resend the same way.
     """
     import rclpy
 

@@ -32,6 +32,7 @@ import threading
 import traceback
 from typing import Callable, Iterator, TypeVar
 
+from lfd_data.dds import use_lfd_profiles
 from lfd_data.model import DataError
 
 R = TypeVar("R")
@@ -110,6 +111,7 @@ def spin_node(node_class: Callable[[], object], args=None, *, executor: str = "m
         raise ValueError(f"poll must lie in (0, 10] s, got {poll!r}")
     interrupted = threading.Event()
     _interrupt_once(interrupted)
+    use_lfd_profiles()   # before rclpy.init: service responses wait for discovery (lfd_data.dds)
     if handle_signals:
         rclpy.init(args=args)
     else:

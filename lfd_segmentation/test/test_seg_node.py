@@ -69,10 +69,9 @@ def test_service_action_progress_cancel_and_busy(ros_node, start_node, tmp_path)
     assert ac.wait_for_server(timeout_sec=10)
     feedback = []
     goal = Segment.Goal(demonstrations=[demonstration_to_msg(d) for d in demos], chains=2, iterations=100000, seed=3)
-    fut = ac.send_goal_async(goal, feedback_callback=lambda f: feedback.append(f.feedback.progress))
-    rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
-    handle = fut.result()
-    assert handle.accepted
+    handle = send_goal(ros_node, ac, goal, timeout=20, resend_after=5,
+                       feedback_callback=lambda f: feedback.append(f.feedback.progress))
+    assert handle is not None and handle.accepted
     assert spin_until(ros_node, lambda: len(feedback) >= 2, 30)
     assert feedback[-1].iteration > 0 and feedback[-1].num_motion_categories > 0 and feedback[-1].log_likelihood != 0
     busy = call_service(ros_node, client, SegmentDemonstrations.Request(demonstrations=[demonstration_to_msg(demos[0])],
@@ -99,7 +98,6 @@ def test_ctrl_c_while_segmenting_stops_cleanly(ros_node, start_node):
     traceback or error in the log, and no worker process left behind."""
     import os
 
-    import rclpy
     from rclpy.action import ActionClient
 
     from lfd_data.conversions import demonstration_to_msg
@@ -111,10 +109,11 @@ def test_ctrl_c_while_segmenting_stops_cleanly(ros_node, start_node):
     assert ac.wait_for_server(timeout_sec=10)
     demos, _ = pick_and_place_demos(2)
     feedback = []
-    fut = ac.send_goal_async(Segment.Goal(demonstrations=[demonstration_to_msg(d) for d in demos], chains=4,
-                                          iterations=100000, seed=0), feedback_callback=feedback.append)
-    rclpy.spin_until_future_complete(ros_node, fut, timeout_sec=10)
-    assert fut.result().accepted
+    handle = send_goal(ros_node, ac, Segment.Goal(demonstrations=[demonstration_to_msg(d) for d in demos], chains=4,
+                                                  iterations=100000, seed=0),
+                       timeout=20, resend_after=5, feedback_callback=feedback.append)
+    # under way: accepted, or (its answer lost) sampling: what this test needs is a segmentation running
+    assert handle is None or handle.accepted
     assert spin_until(ros_node, lambda: len(feedback) >= 2, 30)
     code = node.stop()   # SIGINT; a node that does not end within stop()'s timeout is killed (code -9)
     assert code in (0, -2, 130), code

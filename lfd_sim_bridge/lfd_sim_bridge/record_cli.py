@@ -40,6 +40,8 @@ import random
 import sys
 import time
 
+from lfd_data.dds import use_lfd_profiles
+
 OBJECT_WAIT_S = 120.0   # how long a recording waits for the robot's joint states and every task object to be seen
 TASKS = ("pick_and_place", "whiteboard", "table_assembly")
 
@@ -371,6 +373,7 @@ def run(args: argparse.Namespace) -> int:
 
     # lfd's own handlers turn Ctrl-C / SIGTERM into KeyboardInterrupt; rclpy's would also shut the
     # context down, and this command still needs it then to stop its recording (_stop_on_interrupt)
+    use_lfd_profiles()   # (lfd_data.dds; the node processes were started with it too)
     rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("lfd_record")
     from rclpy.qos import DurabilityPolicy, QoSProfile
