@@ -147,10 +147,12 @@ class Pr2Sim:
         self._steps = 0
         self._urdf = Path(urdf_path) if urdf_path is not None else DEFAULT_URDF
         ground = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[5, 5, 0.05], physicsClientId=c)
-        # The floor collides but is not drawn: in the head camera's view it would cover a third of
-        # the image and nearly double the CPU renderer's time per frame (measured 167 -> 99 ms).
-        gvis = -1
-        self._ground = pb.createMultiBody(0, ground, gvis, [0, 0, -0.05], physicsClientId=c)
+        # The floor collides but is not drawn: in the head camera's view it covers a tenth of the
+        # image and nearly doubles the CPU renderer's time per frame (190 -> 103 ms, 640 x 480).
+        # A body without a visual shape is drawn with its collision shape by PyBullet's renderers,
+        # so it gets a transparent one, which TinyRenderer skips.
+        self._ground = pb.createMultiBody(0, ground, -1, [0, 0, -0.05], physicsClientId=c)
+        pb.changeVisualShape(self._ground, -1, rgbaColor=[0, 0, 0, 0], physicsClientId=c)
         self.scene = scene
         self._robot = pb.loadURDF(str(self._urdf), _pose_pos(scene.robot.base), scene.robot.base[3:],
                                   useFixedBase=True,

@@ -318,3 +318,22 @@ def test_rest_up_is_the_objects_z_except_for_the_lying_leg():
             assert np.allclose(up, [0, 0, 1], atol=1e-9), (name, mid, up)
     ta = scene_rest_up(load_scene("table_assembly"))
     assert np.allclose(ta[20], [0, 0, 1], atol=1e-9) and np.allclose(ta[21], [0, 1, 0], atol=1e-6)
+
+
+def test_the_floor_collides_but_is_not_in_the_head_cameras_image():
+    """The floor is not drawn (PyBullet draws a body without a visual shape with its collision
+    shape, which nearly doubled the render time): the image is the same as with no floor at all,
+    and the floor still holds what falls on it."""
+    import pybullet as pb
+
+    scene = load_scene("pick_and_place")
+    a, b = Pr2Sim(scene, seed=4), Pr2Sim(scene, seed=4)
+    try:
+        pb.removeBody(b._ground, physicsClientId=b._cid)
+        img_a, _, _ = a.render_head_camera()
+        img_b, _, _ = b.render_head_camera()
+        assert np.array_equal(img_a, img_b)
+        assert pb.getCollisionShapeData(a._ground, -1, physicsClientId=a._cid)[0][2] == pb.GEOM_BOX
+    finally:
+        a.close()
+        b.close()
