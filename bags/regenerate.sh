@@ -24,9 +24,10 @@ $LFD record --task pick_and_place --configurations bags/pick_and_place_b/configu
 $LFD record --task pick_and_place --configurations bags/pick_and_place_b/configurations.yaml --select 1 \
     --variant fast --out "$OUT/pick_and_place_b" --prefix pp_b --index-start 5 --seed 21
 # Table assembly (thesis Ch. 5.4.1; lfd_sim_bridge.table_teacher): 8 demonstrations in the
-# "straight" configurations 1-8, then the two corrections: the nominal grasp (not recorded) misses
-# the leg at a difficult angle (configuration 9) / ends short of a leg too far away (10), and the
-# correction from the state it left is recorded (is_correction). Ground-truth fiducials (see
+# "straight" configurations 1-8, then the two corrections: the nominal grasp misses the leg at a
+# difficult angle (configuration 9) / ends short of a leg too far away (10), and the correction from
+# the state it left; both in one recording (is_correction; thesis Ch. 5.3.4: the robot records from
+# the beginning of execution). Ground-truth fiducials (see
 # bags/README.md).
 $LFD record --task table_assembly --configurations bags/table_assembly/configurations.yaml --select 1,2,3,4,5,6,7,8 \
     --ground-truth-fiducials --raw-joint-state-hz 10 --out "$OUT/table_assembly" --prefix ta --seed 31

@@ -10,7 +10,8 @@ executive node runs over DDS):
    (:func:`record_teacher_demonstration`, the recorder's own processing of joint states, object
    poses and active-arm events, written as demonstration bags), the same configurations
    (``bags/table_assembly/configurations.yaml``: 1-8 the demonstrations, 9 "difficult angle" and
-   10 "far away" the two corrections, recorded after the nominal grasp failed there).
+   10 "far away" the two corrections: the nominal grasp that fails there and the correction after it,
+   in one recording (the robot records from the beginning of execution, Ch. 5.3.4).
 2. Learning (Algorithm 5 steps 1-4, :func:`lfd_executive.learning.learn_task`): segmentation per arm
    with forced breaks at arm switches (lfd_segmentation.core.segment_demonstrations, Ch. 5.3.1),
    frames, a DMP per segment, FSA and its semantic split. FSA-IC (Ch. 5.3.3): the demonstrations
@@ -80,69 +81,95 @@ GOAL_THRESHOLD = 0.002        # m: a DMP plan ends this close to its goal (the r
 
 # -- demonstrations -----------------------------------------------------------------------------------
 
+class DemonstrationRecording:
+    """What the demonstration recorder logs while the sim runs, as demo_recorder_node does: joint
+    states at ``joint_rate_hz``, the objects' poses (ground truth) at ``object_rate_hz``, an
+    active-arm event as each motion starts (the bridge's /lfd/active_arm). It starts where it is
+    made and logs every physics step passed to :meth:`log` (``Pr2Sim.execute(on_step=...)``), so one
+    recording can hold the robot's own replay and the teacher's correction after it (thesis Ch.
+    5.3.4: the robot records "from the beginning of execution" and the correction trajectory is
+    that recording plus the demonstration of the remainder of the task)."""
+
+    def __init__(self, sim, joint_rate_hz: float = 50.0, object_rate_hz: float = 10.0) -> None:
+        from lfd_sim_bridge import recording as rec
+
+        self.joints, self.fiducials, self.arms = rec.JointLog(), rec.FiducialLog(), rec.ArmLog()
+        self.every = max(1, int(round(1.0 / (sim.dt * joint_rate_hz))))
+        self.obj_every = max(1, int(round(1.0 / (sim.dt * object_rate_hz))))
+        self.count = 0
+        self.start_ns = int(round(sim.time * 1e9))
+        self.start_s = float(sim.time)
+        self.first_arm: int | None = None
+        self.log(sim)
+
+    def log(self, s) -> None:
+        from lfd_executive.offline import _joint_state
+
+        t = int(round(s.time * 1e9))
+        if self.count % self.every == 0:
+            self.joints.append(t, *_joint_state(s))
+        if self.count % self.obj_every == 0:
+            for oid, p in s.object_poses().items():
+                self.fiducials.append(t, oid, -1, p)
+        self.count += 1
+
+    def arm(self, sim, arm: int) -> None:
+        """A motion of ``arm`` starts now."""
+        if self.first_arm is None:
+            self.first_arm = int(arm)
+        self.arms.append(int(round(sim.time * 1e9)), int(arm))
+
+    def idle(self, sim, seconds: float) -> None:
+        for _ in range(int(round(seconds / sim.dt))):
+            sim.step()
+            self.log(sim)
+
+    def demonstration(self, sim, demo_id: str, kinematics, is_correction: bool = False):
+        from lfd_sim_bridge import recording as rec
+
+        rk = rec.RecorderKinematics(arm_joint_names=[kinematics.arm_joint_names(0), kinematics.arm_joint_names(1)],
+                                    fk=kinematics.fk, gripper_joint_names=rec.GRIPPER_JOINTS)
+        return rec.build_demonstration(demo_id, TASK, self.joints, self.fiducials, self.arms, rk, start_ns=self.start_ns,
+                                       end_ns=int(round(sim.time * 1e9)), object_ids=["tabletop", "leg"],
+                                       initial_arm=self.first_arm or 0, is_correction=is_correction)
+
+
 def record_teacher_demonstration(sim, demo_id: str, seed: int, kinematics, *, from_current_state: bool = False,
                                  is_correction: bool = False, variant: str = "", joint_rate_hz: float = 50.0,
-                                 object_rate_hz: float = 10.0):
+                                 object_rate_hz: float = 10.0, recording: DemonstrationRecording | None = None):
     """Let B's closed-loop two-arm teacher (lfd_sim_bridge.table_teacher) demonstrate the table
-    assembly from the sim's current state and record it as demo_recorder_node does: joint states
-    at ``joint_rate_hz``, the objects' poses (ground truth) at ``object_rate_hz``, an active-arm
-    event as each motion starts (the bridge's /lfd/active_arm). Returns (Demonstration, steps).
+    assembly from the sim's current state and record it as demo_recorder_node does
+    (:class:`DemonstrationRecording`; one begun before, e.g. of the replay a correction follows,
+    when given). Returns (Demonstration, steps), the teacher's steps in the recording's time.
 
     Object poses come from ground truth here (rendering the head camera 10 times a second would
     triple the cost on this machine); the replay observes the objects through the fiducials.
     """
-    from lfd_sim_bridge import recording as rec
     from lfd_sim_bridge.table_teacher import table_assembly_motions
 
-    from lfd_executive.offline import _joint_state
-
-    joints, fiducials, arms = rec.JointLog(), rec.FiducialLog(), rec.ArmLog()
-    every = max(1, int(round(1.0 / (sim.dt * joint_rate_hz))))
-    obj_every = max(1, int(round(1.0 / (sim.dt * object_rate_hz))))
-    count = [0]
-
-    def log(s) -> None:
-        t = int(round(s.time * 1e9))
-        if count[0] % every == 0:
-            joints.append(t, *_joint_state(s))
-        if count[0] % obj_every == 0:
-            for oid, p in s.object_poses().items():
-                fiducials.append(t, oid, -1, p)
-        count[0] += 1
-
-    start_ns = int(round(sim.time * 1e9))
-    log(sim)
-    first_arm, steps = None, []
-    t_demo0 = sim.time
+    rec = recording if recording is not None else DemonstrationRecording(sim, joint_rate_hz, object_rate_hz)
+    steps = []
     for m in table_assembly_motions(sim, np.random.default_rng(seed), variant=variant,
                                     from_current_state=from_current_state, kinematics=kinematics):
-        if first_arm is None:
-            first_arm = m.arm
-        arms.append(int(round(sim.time * 1e9)), m.arm)
-        t_m = sim.time - t_demo0
+        rec.arm(sim, m.arm)
+        t_m = sim.time - rec.start_s
         steps += [(n, t_m + a - m.times[0], t_m + b - m.times[0]) for n, a, b in m.steps]
-        sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper, on_step=log)
-    end_ns = int(round(sim.time * 1e9))
-    rk = rec.RecorderKinematics(arm_joint_names=[kinematics.arm_joint_names(0), kinematics.arm_joint_names(1)],
-                                fk=kinematics.fk, gripper_joint_names=rec.GRIPPER_JOINTS)
-    demo = rec.build_demonstration(demo_id, TASK, joints, fiducials, arms, rk, start_ns=start_ns, end_ns=end_ns,
-                                   object_ids=["tabletop", "leg"], initial_arm=first_arm or 0,
-                                   is_correction=is_correction)
-    return demo, steps
+        sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper, on_step=rec.log)
+    return rec.demonstration(sim, demo_id, kinematics, is_correction=is_correction), steps
 
 
 def record_demonstration_set(out_dir, seed: int = 0, corrections: bool = True, only: list[int] | None = None,
                              log=print) -> list[pathlib.Path]:
     """Record the 8 demonstrations (and the 2 corrections) as bags in ``out_dir``: ta_01..ta_08,
-    ta_corr_difficult_angle, ta_corr_far_away. A correction: the nominal grasp is tried first (not
-    recorded: it is what the replay did before the operator interrupted), then the teacher's
-    correction from the state it left (thesis Ch. 5.3.3)."""
+    ta_corr_difficult_angle, ta_corr_far_away. A correction: one recording of the nominal grasp (the
+    stand-in for the replay before the operator interrupted) and the teacher's correction from the
+    state it left (thesis Ch. 5.3.4: recorded from the beginning of execution)."""
     from lfd_data.bags import write_demonstration_bag
     from lfd_sim_bridge import table_assembly as ta
     from lfd_sim_bridge.kinematics import Pr2Kinematics
     from lfd_sim_bridge.scene import load_configurations, load_scene
     from lfd_sim_bridge.sim import Pr2Sim
-    from lfd_sim_bridge.table_teacher import run_in_sim, table_assembly_motions
+    from lfd_sim_bridge.table_teacher import table_assembly_motions
     from lfd_sim_bridge.teacher import TeacherError
 
     root = pathlib.Path(__file__).resolve().parents[2]
@@ -167,11 +194,15 @@ def record_demonstration_set(out_dir, seed: int = 0, corrections: bool = True, o
             s = seed + i + 100 * attempt
             with Pr2Sim(scene.with_object_poses(configs[i]), seed=s) as sim:
                 try:
-                    if corr:
-                        run_in_sim(sim, table_assembly_motions(sim, s + 5000, variant="nominal_grasp", kinematics=kin),
-                                   settle=0.3)
+                    recording = None
+                    if corr:   # the failed attempt, recorded with the correction (as lfd record --correction-after)
+                        recording = DemonstrationRecording(sim)
+                        for m in table_assembly_motions(sim, s + 5000, variant="nominal_grasp", kinematics=kin):
+                            recording.arm(sim, m.arm)
+                            sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper, on_step=recording.log)
+                        recording.idle(sim, 0.3)
                     demo, _ = record_teacher_demonstration(sim, demo_id, s, kin, from_current_state=corr,
-                                                           is_correction=corr)
+                                                           is_correction=corr, recording=recording)
                 except TeacherError as exc:
                     log(f"{demo_id}: teacher seed {s} failed ({exc}); demonstrating again")
                     continue
@@ -478,8 +509,8 @@ def live_correction(model, configuration: dict, demo_id: str, seed: int, kinemat
     """Thesis Ch. 5.3.3, Algorithm 5 step 6, in-process: replay ``model`` with FSA-split in
     ``configuration``; the operator interrupts at the contingency (a primitive that closed a gripper
     ended with the leg in no hand, or the replay stopped before the leg was ever held) and the
-    teacher demonstrates the correction from the state the robot is in, recorded as a correction
-    demonstration. Returns (Demonstration or None when no contingency arose, what happened)."""
+    teacher demonstrates the correction from the state the robot is in; the correction
+    demonstration is the recording of the replay from its beginning and the teacher's correction. Returns (Demonstration or None when no contingency arose, what happened)."""
     import threading
 
     from lfd_sim_bridge import table_assembly as ta
@@ -489,12 +520,24 @@ def live_correction(model, configuration: dict, demo_id: str, seed: int, kinemat
     from lfd_sim_bridge.teacher import TeacherError
 
     from lfd_executive.offline import SimRobot
-    from lfd_executive.replay import TaskReplayer
+    from lfd_executive.replay import TaskReplayer, joint_plan
 
     kin = kinematics or Pr2Kinematics()
     with Pr2Sim(load_scene(TASK).with_object_poses(configuration), seed=seed) as sim:
         sim.step(int(round(0.3 / sim.dt)))
-        robot = SimRobot(sim, kin, model.demonstrations[0].object_ids, use_fiducials=use_fiducials)
+        # the robot records from the beginning of execution (thesis Ch. 5.3.4): the correction is
+        # this replay up to the interruption and the teacher's demonstration of the rest
+        recording = DemonstrationRecording(sim)
+
+        class RecordedRobot(SimRobot):
+            def execute_plan(self, arm, plan, cancel):
+                jp = joint_plan(self.kinematics, arm, plan, self.sim.arm_positions(arm))
+                recording.arm(self.sim, arm)
+                done = self.sim.execute(arm, jp.times, jp.positions, jp.grippers, stop_event=cancel, settle=0.3,
+                                        on_step=recording.log)
+                return (True, "") if done else (False, "interrupted")
+
+        robot = RecordedRobot(sim, kin, model.demonstrations[0].object_ids, use_fiducials=use_fiducials)
         cancel = threading.Event()
         why = []
 
@@ -514,7 +557,8 @@ def live_correction(model, configuration: dict, demo_id: str, seed: int, kinemat
             why.append(f"the replay stopped before the leg was held ({result.message})")
         info = {"interrupted": True, "why": why[0], "replay": result.message}
         try:
-            demo, _ = record_teacher_demonstration(sim, demo_id, seed, kin, from_current_state=True, is_correction=True)
+            demo, _ = record_teacher_demonstration(sim, demo_id, seed, kin, from_current_state=True, is_correction=True,
+                                                   recording=recording)
         except TeacherError as exc:
             info["teacher"] = f"failed: {exc}"
             return None, info

@@ -269,3 +269,36 @@ def test_demo_method_fsa_ic_learns_only_the_model_with_the_corrections(tmp_path,
         demo.check_arguments(other, tmp_path / "pp")
     with pytest.raises(SystemExit):
         p.parse_args(["--task", "table_assembly", "--method", "fsa-icc"])
+
+
+def test_shipped_corrections_are_recorded_from_the_beginning_of_execution():
+    """Thesis Ch. 5.3.4: the robot records "from the beginning of execution" and the correction is
+    that recording plus the demonstration of the rest of the task. Each shipped correction bag
+    starts where the demonstrations start (both arms at home, grippers open, the leg lying where its
+    configuration put it) and holds the failed attempt (the left gripper closes on the leg's
+    configuration without the leg leaving the table, then opens again) before the correction's
+    grasp lifts the leg. A correction recorded only from the failed state on starts with the hand
+    closed at the leg: its first segment then hangs off START in the FSA, and no edge leads from
+    the failed grasp to the re-grasp."""
+    import pathlib
+
+    from lfd_data.bags import load_demonstrations
+
+    root = pathlib.Path(__file__).resolve().parents[2]
+    demo_bags, corr_bags = tae.default_bags(root)
+    if not corr_bags:
+        pytest.skip("no shipped table-assembly bags")
+    first = load_demonstrations(demo_bags[:1])[0].observation(0)
+    corrections = load_demonstrations(corr_bags)
+    assert sorted(tae.correction_contingencies(corrections, root)) == sorted(tae.CORRECTIONS)
+    for d in corrections:
+        o = d.observation(0)
+        for pose, home in ((o.left_pose, first.left_pose), (o.right_pose, first.right_pose)):
+            assert np.linalg.norm(pose[:3] - home[:3]) < 0.02, d.demo_id
+        assert min(o.left_gripper, o.right_gripper) > 0.08, d.demo_id
+        grip = np.array([d.observation(k).left_gripper for k in range(d.num_steps)])
+        leg_z = np.array([d.object_pose("leg", k)[2] for k in range(d.num_steps)])
+        lifted = int(np.flatnonzero(leg_z > leg_z[0] + 0.02)[0])
+        closed = np.flatnonzero(grip[:lifted] < 0.01)
+        assert len(closed), f"{d.demo_id}: no grasp attempt before the leg is first lifted"
+        assert np.any(grip[closed[0]:lifted] > 0.08), f"{d.demo_id}: the hand never opens again after the failed attempt"

@@ -71,9 +71,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--attach", action="store_true",
                         help="use the sim_bridge_node and demo_recorder_node already running in this ROS domain")
     parser.add_argument("--correction-after", default="", metavar="VARIANT",
-                        help="per configuration: reset, run the teacher's VARIANT unrecorded (the failed attempt, e.g. "
-                             "table_assembly's nominal_grasp), then record the correction from that state (is_correction; "
-                             "the same data as --correction --attach after an interrupted replay)")
+                        help="per configuration: reset, start recording, run the teacher's VARIANT (the failed attempt, e.g. "
+                             "table_assembly's nominal_grasp, the stand-in for a replay that met the contingency), then the "
+                             "correction from the state it left, all in one recording (is_correction; thesis Ch. 5.3.4: "
+                             "recorded from the beginning of execution)")
     parser.add_argument("--correction", action="store_true",
                         help="one demonstration of the rest of the task from where the robot is now (thesis Ch. 5.3.3): "
                              "no scene reset, teacher from_current_state, recorded as a correction (usually with --attach)")
@@ -430,12 +431,6 @@ def run(args: argparse.Namespace) -> int:
                 if not r.success:
                     raise RuntimeError(f"{demo_id}: reset failed: {r.message}")
                 time.sleep(1.0)  # objects settle; fiducials of the new configuration arrive
-                if args.correction_after:   # the failed attempt, not recorded
-                    t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.correction_after,
-                                                              speed=args.speed, seed=args.seed + 1000 + i), args.timeout)
-                    if not t.success:
-                        raise RuntimeError(f"{demo_id}: the attempt before the correction failed: {t.message}")
-                    time.sleep(1.0)
             req = StartRecording.Request(task_name=args.task, demo_id=demo_id, bag_path=str((args.out / demo_id).resolve()),
                                          required_objects=required, active_arm=0,
                                          is_correction=bool(args.correction or args.correction_after))
@@ -462,6 +457,18 @@ def run(args: argparse.Namespace) -> int:
             recording[:] = [demo_id]
             held["teacher"] = True
             try:
+                if args.correction_after and config is not None:
+                    # the failed attempt, recorded: the thesis' robot records "from the beginning of
+                    # execution" and the correction trajectory is that recording plus the teacher's
+                    # demonstration of the rest (Ch. 5.3.4), so the correction's segments follow the
+                    # attempt's in its sequence (the FSA's edge from the failed grasp to the re-grasp)
+                    # instead of starting at START in the middle of the task
+                    t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.correction_after,
+                                                              speed=args.speed, seed=args.seed + 1000 + i,
+                                                              recording_token=r.recording_token), args.timeout, watch)
+                    if not t.success:
+                        raise RuntimeError(f"{demo_id}: the attempt before the correction failed: {t.message}")
+                    time.sleep(1.0)
                 t = _call(node, teach, RunTeacher.Request(task_name=args.task, variant=args.variant, speed=args.speed,
                                                           seed=seed, from_current_state=bool(args.correction or args.correction_after),
                                                           recording_token=r.recording_token),   # this recording's owner

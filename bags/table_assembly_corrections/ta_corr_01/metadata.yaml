@@ -4,10 +4,10 @@ rosbag2_bagfile_information:
   relative_file_paths:
   - ta_corr_01.mcap
   duration:
-    nanoseconds: 47279166666
+    nanoseconds: 56900000000
   starting_time:
-    nanoseconds_since_epoch: 8641666667
-  message_count: 962
+    nanoseconds_since_epoch: 3562500000
+  message_count: 1145
   topics_with_message_count:
   - topic_metadata:
       name: /fiducials
@@ -15,21 +15,21 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_c188341bb8cc6e99489b8768c49e1446f5e7550511345d5959523a2ea753bd7e
-    message_count: 238
+    message_count: 287
   - topic_metadata:
       name: /joint_states
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 473
+    message_count: 569
   - topic_metadata:
       name: /lfd/active_arm
       type: std_msgs/msg/UInt8
       serialization_format: cdr
       offered_qos_profiles: []
       type_description_hash: RIHS01_6138bd83d8c3569cb80a667db03cfc1629f529fee79d944c39c34e352e72f010
-    message_count: 250
+    message_count: 288
   - topic_metadata:
       name: /lfd/demonstration
       type: lfd_msgs/msg/Demonstration
@@ -42,17 +42,17 @@ rosbag2_bagfile_information:
   files:
   - path: ta_corr_01.mcap
     starting_time:
-      nanoseconds_since_epoch: 8641666667
+      nanoseconds_since_epoch: 3562500000
     duration:
-      nanoseconds: 47279166666
-    message_count: 962
+      nanoseconds: 56900000000
+    message_count: 1145
   custom_data:
     lfd.demo_id: ta_corr_01
     lfd.task_name: table_assembly
     lfd.rate_hz: '10.0'
     lfd.smoothing: savgol
     lfd.initial_arm: '0'
-    lfd.start_ns: '8683333333'
+    lfd.start_ns: '3641666667'
     lfd.is_correction: 'true'
     lfd.object_ids: tabletop,leg
     lfd.state: complete
