@@ -62,9 +62,9 @@ if [ ! -f "$STAMP_DIR/wheel-fixes" ]; then
 fi
 
 # --- 4. colcon build -----------------------------------------------------------------------
-# Rebuild when build inputs change, or when lfd_data gains or loses a module (its files are
+# Rebuild when build inputs change, or when lfd_data gains or loses a file (its files are
 # linked one by one into the install space); Python sources of the packages are linked, not copied.
-SRC_HASH="$( (cd "$ROOT" && find lfd_* colcon.meta -type f \( -name '*.msg' -o -name '*.srv' -o -name '*.action' -o -name 'CMakeLists.txt' -o -name 'package.xml' -o -name 'setup.py' -o -name 'setup.cfg' -o -name 'colcon.meta' \) -print0 | sort -z | xargs -0 sha256sum; find lfd_msgs/lfd_data -name '*.py' | sort; find lfd_* -path '*/launch/*' -not -path '*/__pycache__/*' -type f | sort) | sha256sum | cut -d' ' -f1)"
+SRC_HASH="$( (cd "$ROOT" && find lfd_* colcon.meta -type f \( -name '*.msg' -o -name '*.srv' -o -name '*.action' -o -name 'CMakeLists.txt' -o -name 'package.xml' -o -name 'setup.py' -o -name 'setup.cfg' -o -name 'colcon.meta' \) -print0 | sort -z | xargs -0 sha256sum; find lfd_msgs/lfd_data -type f -not -path '*/__pycache__/*' | sort; find lfd_* -path '*/launch/*' -not -path '*/__pycache__/*' -type f | sort) | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$ROOT/install/setup.bash" ] || [ "$(cat "$STAMP_DIR/build" 2>/dev/null)" != "$SRC_HASH" ]; then
   step "colcon build of the workspace (lfd_msgs interfaces and the Python packages)"
   LOG="$ROOT/log/lfd-build.log"; mkdir -p "$ROOT/log"
