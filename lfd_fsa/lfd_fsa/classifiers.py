@@ -85,13 +85,15 @@ class NearestNeighborClassifier:
         self._X: np.ndarray | None = None
         self.labels: list[str] = []
 
-    def fit(self, X: np.ndarray, labels: Sequence[str]) -> "NearestNeighborClassifier":
+    def fit(self, X: np.ndarray, labels: Sequence[str], scale_with: np.ndarray | None = None) -> "NearestNeighborClassifier":
+        """Keep the training examples ``X`` (scaled) and their labels; the scaling is fitted to
+        ``scale_with`` (feature vectors) when given, else to ``X``."""
         X = _matrix(X)
         if len(labels) != X.shape[0]:
             raise DataError(f"{len(labels)} labels for {X.shape[0]} training examples")
         if X.shape[0] == 0:
             raise DataError("a classifier needs at least one training example")
-        self._X = self.scaler.fit(X).transform(X)
+        self._X = self.scaler.fit(X if scale_with is None else _matrix(scale_with)).transform(X)
         self.labels = [str(x) for x in labels]
         return self
 

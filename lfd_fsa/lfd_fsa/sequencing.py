@@ -38,7 +38,9 @@ from lfd_fsa.fsa import END, NO_FRAME, START, Exemplar, Fsa
 METHODS = ("fsa-split", "fsa-basic", "asm", "fixed-order")
 
 
-#: Exemplars shorter than this (steps) are chosen only when a node has no longer one: too short to learn a DMP from.
+#: Exemplars shorter than this (steps) are too short to learn a DMP from: no DMP is learned for them
+#: (lfd_executive.learning), and replay skips one when it is the nearest exemplar of its node
+#: (the demonstrations did next to nothing there); it is never replaced by a longer one further off.
 MIN_EXEMPLAR_LENGTH = 3
 
 
@@ -70,10 +72,16 @@ class Sequencer(ABC):
     def next_node(self, current_node: str, observation: Observation) -> str: ...
 
     def nearest_exemplar(self, node: str, observation: Observation) -> tuple[Exemplar, float]:
-        """The exemplar of ``node`` whose first observation is nearest ``observation`` (thesis Ch. 5.3.3).
+        """The exemplar of ``node`` whose first observation is nearest ``observation`` (thesis Ch. 5.3.3:
+        "a single exemplar is chosen by examining the first observations associated with each
+        exemplar and choosing the nearest candidate to the current observation").
 
-        Only exemplars of at least ``min_exemplar_length`` steps are candidates, unless the node has
-        none that long; among them, those with an identified coordinate frame, unless none has one.
+        The candidates are the exemplars with an identified coordinate frame, unless none of those
+        long enough for a DMP has one. Short exemplars (under ``min_exemplar_length`` steps, no
+        DMP) are candidates too: where the nearest is one, the demonstrations nearest the current
+        situation did next to nothing at this node and the replay skips it. Leaving them out would replay the nearest *long*
+        exemplar instead, however far off, e.g. at a node whose demonstrations' exemplars are
+        1-step blips where the leg is held, a correction's exemplar that opens the hand (issue 13).
         Returns the exemplar and its scaled distance.
         """
         if node in (START, END):
@@ -83,14 +91,23 @@ class Sequencer(ABC):
             if not members:
                 raise DataError(f"node {node} has no exemplars")
             long_enough = [m for m in members if m.length >= self.min_exemplar_length]
-            members = long_enough or members
+            short = [m for m in members if m.length < self.min_exemplar_length] if long_enough else []
+            base = long_enough or members
             # Thesis 4.4.4 replays only demonstrations with an identified frame for every segment
             # "so that the task will generalize properly": an exemplar whose frame is 'none'
             # cannot be shifted to a new configuration, so it is chosen only if none has a frame.
-            framed = [m for m in members if m.coordinate_frame not in NO_FRAME]
-            members = framed or members
-            X = np.array([m.first_observation.feature_vector(self.fsa.object_ids) for m in members])
-            self._choosers[node] = (members, NearestNeighborClassifier().fit(X, [str(i) for i in range(len(members))]))
+            framed = [m for m in base if m.coordinate_frame not in NO_FRAME]
+            if framed:
+                base, short = framed, [m for m in short if m.coordinate_frame not in NO_FRAME]
+            # The feature scaling is fitted to the exemplars long enough for a DMP (``base``), the
+            # candidates of old, which come first: wherever the nearest exemplar is one of them,
+            # the distances and the choice (ties included) are what they were before short
+            # exemplars became candidates.
+            cands = base + short
+            X = np.array([m.first_observation.feature_vector(self.fsa.object_ids) for m in cands])
+            X_base = X[:len(base)]
+            self._choosers[node] = (cands, NearestNeighborClassifier().fit(X, [str(i) for i in range(len(cands))],
+                                                                           scale_with=X_base))
         members, nn = self._choosers[node]
         i, d = nn.kneighbor(self.features(observation))
         return members[i], d

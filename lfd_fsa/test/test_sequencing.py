@@ -8,6 +8,7 @@ from lfd_data.model import DataError
 from lfd_fsa import END, START, build_fsa, make_sequencer, semantic_split
 from lfd_fsa.classifiers import FeatureScaler, NearestNeighborClassifier, feature_floors
 from lfd_fsa.synthetic import synthetic_task
+from lfd_fsa.sequencing import MIN_EXEMPLAR_LENGTH
 
 MAIN = ["L1/leg/10", "L2/leg/8", "L3/leg/6", "L4/torso/9", "L2/table/8", "L3/table/6", "R5/table/12"]
 
@@ -102,12 +103,38 @@ def test_exemplar_choice_nearest_first_observation(task):
         seq.choose_exemplar(START, demos[0].observation(0))
 
 
-def test_too_short_exemplars_are_avoided():
+def test_the_nearest_exemplar_is_chosen_even_when_it_is_too_short_for_a_dmp():
+    """Thesis Ch. 5.3.3: the exemplar whose first observation is nearest. One too short for a DMP
+    (the replay then skips the node: the demonstration nearest the situation did next to nothing
+    there) is not replaced by a longer exemplar further off (issue 13: at a node whose nominal
+    exemplars were 1-step blips, a correction's exemplar that opened the hand dropped the leg)."""
     demos, seg = synthetic_task([["L1/torso/2", "R2/torso/5"], ["L1/torso/6", "R2/torso/5"]],
                                 object_positions=[leg_at(0.2), leg_at(-0.2)], seed=1)
     seq = make_sequencer("fsa-basic", fsa_basic=build_fsa(demos, seg))
-    assert seq.choose_exemplar("L1", demos[0].observation(0)).demo_id == "demo_01"
+    short = seq.choose_exemplar("L1", demos[0].observation(0))
+    assert short.demo_id == demos[0].demo_id and short.length < MIN_EXEMPLAR_LENGTH
+    assert seq.choose_exemplar("L1", demos[1].observation(0)).demo_id == demos[1].demo_id
 
+
+
+def test_short_exemplars_leave_the_choice_among_the_others_as_it_was():
+    """The nearest-exemplar distances keep the scaling of the exemplars long enough for a DMP, so
+    wherever the nearest is one of them, distance and choice are those of a chooser without the
+    short ones (pick-and-place and whiteboard replays, whose chosen exemplars are all long, are
+    unchanged by short exemplars becoming candidates)."""
+    demos, seg = synthetic_task([["L1/torso/2", "R2/torso/5"], ["L1/torso/6", "R2/torso/5"], ["L1/torso/7", "R2/torso/5"]],
+                                object_positions=[leg_at(0.3), leg_at(-0.2), leg_at(0.0)], seed=1)
+    fsa = build_fsa(demos, seg)
+    seq = make_sequencer("fsa-basic", fsa_basic=fsa)
+    longs = [e for e in fsa.exemplars_of("L1") if e.length >= MIN_EXEMPLAR_LENGTH]
+    only_long = NearestNeighborClassifier().fit(
+        np.array([e.first_observation.feature_vector(fsa.object_ids) for e in longs]), [e.demo_id for e in longs])
+    for d in demos[1:]:
+        obs = d.observation(0)
+        ex, dist = seq.nearest_exemplar("L1", obs)
+        i, d_long = only_long.kneighbor(obs.feature_vector(fsa.object_ids))
+        assert ex.demo_id == d.demo_id == longs[i].demo_id
+        assert dist == pytest.approx(d_long, abs=1e-12)
 
 def walk(seq, demo, fsa):
     """Replay as if each primitive ended exactly where the demonstration's own exemplar did."""
