@@ -510,7 +510,8 @@ def live_correction(model, configuration: dict, demo_id: str, seed: int, kinemat
     ``configuration``; the operator interrupts at the contingency (a primitive that closed a gripper
     ended with the leg in no hand, or the replay stopped before the leg was ever held) and the
     teacher demonstrates the correction from the state the robot is in; the correction
-    demonstration is the recording of the replay from its beginning and the teacher's correction. Returns (Demonstration or None when no contingency arose, what happened)."""
+    demonstration is the recording of the replay from its beginning and the teacher's correction
+    (Ch. 5.3.4). Returns (Demonstration or None when no contingency arose, what happened)."""
     import threading
 
     from lfd_sim_bridge import table_assembly as ta
