@@ -31,7 +31,7 @@ from lfd_msgs.action import ExecuteTrajectory
 from lfd_msgs.action import Replay as ReplayAction
 from lfd_msgs.msg import ObjectPoseArray, PrimitiveExecution, Progress
 from lfd_msgs.srv import Interrupt, LearnTask, PlanDmp, Replay, RunTeacher, StartRecording, StopRecording
-from rclpy.action import ActionClient, ActionServer, CancelResponse
+from rclpy.action import ActionServer, CancelResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -40,7 +40,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from lfd_data import DataError, Observation
 from lfd_data.conversions import duration_to_msg, pose_from_msg, pose_to_msg
-from lfd_data.node_runner import ExclusiveJob, answer_errors, finish_goal, hold_recording, spin_node, watch_cancel
+from lfd_data.node_runner import (ExclusiveJob, action_client, answer_errors, finish_goal, hold_recording, spin_node,
+                                   watch_cancel)
 
 from lfd_executive.replay import METHODS, PrimitiveRecord, TaskReplayer, Unreachable, joint_plan, observation_from_joints
 from lfd_executive.task_model import TaskModel
@@ -77,7 +78,7 @@ class DdsRobot:
         self.object_ids: list[str] = []
         node.create_subscription(JointState, "/joint_states", self._on_joints, 10, callback_group=group)
         node.create_subscription(ObjectPoseArray, "/fiducials", self._on_fiducials, 10, callback_group=group)
-        self._execute = ActionClient(node, ExecuteTrajectory, "/lfd/execute_trajectory", callback_group=group)
+        self._execute = action_client(node, ExecuteTrajectory, "/lfd/execute_trajectory", callback_group=group)
         self._stop = node.create_client(Trigger, "/lfd/stop", callback_group=group)
 
     def _on_joints(self, msg: JointState) -> None:

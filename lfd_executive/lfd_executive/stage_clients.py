@@ -88,7 +88,7 @@ class GraphStages:
                  dmp_window: int = 4, stop: threading.Event | None = None, retry_after: float = 60.0) -> None:
         from lfd_msgs.action import Segment
         from lfd_msgs.srv import BuildFsa, DetectFrames, LearnDmp
-        from rclpy.action import ActionClient
+        from lfd_data.node_runner import action_client
 
         self.node = node
         self.wait_timeout, self.call_timeout = float(wait_timeout), float(call_timeout)
@@ -96,7 +96,7 @@ class GraphStages:
         self.dmp_window = max(1, int(dmp_window))
         self.stop = stop or threading.Event()       # set when the node shuts down: abandon (and cancel) the work
         group = callback_group
-        self._segment = ActionClient(node, Segment, "/lfd/segment", callback_group=group)
+        self._segment = action_client(node, Segment, "/lfd/segment", callback_group=group)
         self._frames = node.create_client(DetectFrames, "/lfd/detect_frames", callback_group=group)
         self._dmp = node.create_client(LearnDmp, "/lfd/learn_dmp", callback_group=group)
         self._fsa = node.create_client(BuildFsa, "/lfd/build_fsa", callback_group=group)

@@ -21,6 +21,8 @@ that call it all declare ``<exec_depend>rclpy</exec_depend>``.
   quietly when the node is shutting down.
 - :func:`answer_errors`: a failed request answered ``success=False, message=...`` (bad input:
   its own message; anything else: traceback logged), never a dead node.
+- :func:`action_client`: rclpy's ActionClient for a node whose executor spins in other threads
+  than the one that sends goals (ros2/rclpy#1123 mended).
 """
 from __future__ import annotations
 
@@ -296,3 +298,41 @@ def hold_recording(node, token: str, owner: str, demo_id: str):
                                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     pub.publish(String(data=json.dumps({"owner": owner, "pid": os.getpid(), "demo_id": demo_id})))
     return pub
+
+
+def action_client(node, action_type, action_name: str, **kwargs):
+    """An ``rclpy.action.ActionClient`` whose answers cannot be lost to the node's own executor.
+
+    rclpy 7.1 (Jazzy) sends a goal, cancel or result request and only then registers the future
+    for its answer (``send_goal_async``, ``_cancel_goal_async``, ``_get_result_async``); an
+    executor thread that takes the answer in between drops it ("Ignoring unexpected goal
+    response"), and the caller waits for good (ros2/rclpy#1123, mended upstream by the same lock
+    in PR 1519, not in the 7.1.5 wheels). Seen here: the executive's trajectory goal to the bridge
+    unanswered for 30 s at load 6-10. Sending and registering here hold one lock that taking the
+    answers also holds. For clients whose requests are sent from another thread than the spinning
+    executor's (the executive's replay thread, learning_node's worker); ``kwargs`` as ActionClient's.
+    """
+    from rclpy.action import ActionClient
+
+    class LockedActionClient(ActionClient):
+        def __init__(self, *args, **kw) -> None:
+            self._send_lock = threading.Lock()
+            super().__init__(*args, **kw)
+
+        def send_goal_async(self, *args, **kw):
+            with self._send_lock:
+                return super().send_goal_async(*args, **kw)
+
+        def _cancel_goal_async(self, goal_handle):
+            with self._send_lock:
+                return super()._cancel_goal_async(goal_handle)
+
+        def _get_result_async(self, goal_handle):
+            with self._send_lock:
+                return super()._get_result_async(goal_handle)
+
+        def take_data(self):
+            with self._send_lock:
+                return super().take_data()
+
+    return LockedActionClient(node, action_type, action_name, **kwargs)
