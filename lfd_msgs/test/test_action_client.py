@@ -12,12 +12,13 @@ pytestmark = pytest.mark.integration
 
 
 class _SlowToRegister:
-    """The client's rcl handle with a pause between sending a request and returning from the send:
-    the window in which rclpy has not registered the answer's future yet, made wide enough (0.5 s)
-    that the server's answer always arrives inside it."""
+    """The client's rcl handle, holding a send back from returning (so rclpy has not registered the
+    answer's future yet) until the executor has taken the answer, or, where it cannot (lfd's lock),
+    for 1 s after the answer was seen ready: the race made certain, at any load (at most 5 s)."""
 
     def __init__(self, handle) -> None:
         self._handle = handle
+        self._ready, self._taken = threading.Event(), threading.Event()
 
     def __getattr__(self, name):
         return getattr(self._handle, name)
@@ -28,12 +29,36 @@ class _SlowToRegister:
     def __exit__(self, *exc):
         return self._handle.__exit__(*exc)
 
+    def is_ready(self, wait_set):
+        ready = self._handle.is_ready(wait_set)   # (feedback, status, goal, cancel, result response)
+        if ready[2] or ready[4]:
+            self._ready.set()
+        return ready
+
+    def _took(self, take):
+        def taken(*args):
+            out = take(*args)
+            self._taken.set()
+            return out
+        return taken
+
     def _slow(self, send):
-        def sent_then_pause(request):
+        def sent_then_held(request):
+            self._ready.clear()
+            self._taken.clear()
             sequence_number = send(request)
-            time.sleep(0.5)
+            if self._ready.wait(5.0):
+                self._taken.wait(1.0)
             return sequence_number
-        return sent_then_pause
+        return sent_then_held
+
+    @property
+    def take_goal_response(self):
+        return self._took(self._handle.take_goal_response)
+
+    @property
+    def take_result_response(self):
+        return self._took(self._handle.take_result_response)
 
     @property
     def send_goal_request(self):
