@@ -119,6 +119,12 @@ class DemonstrationRecording:
             self.first_arm = int(arm)
         self.arms.append(int(round(sim.time * 1e9)), int(arm))
 
+    def execute(self, sim, arm: int, times, q, gripper, **kwargs) -> bool:
+        """Execute a motion of ``arm`` in the sim (``Pr2Sim.execute``), recorded: its active-arm
+        event and every physics step."""
+        self.arm(sim, arm)
+        return sim.execute(arm, times, q, gripper, on_step=self.log, **kwargs)
+
     def idle(self, sim, seconds: float) -> None:
         for _ in range(int(round(seconds / sim.dt))):
             sim.step()
@@ -151,10 +157,9 @@ def record_teacher_demonstration(sim, demo_id: str, seed: int, kinematics, *, fr
     steps = []
     for m in table_assembly_motions(sim, np.random.default_rng(seed), variant=variant,
                                     from_current_state=from_current_state, kinematics=kinematics):
-        rec.arm(sim, m.arm)
         t_m = sim.time - rec.start_s
         steps += [(n, t_m + a - m.times[0], t_m + b - m.times[0]) for n, a, b in m.steps]
-        sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper, on_step=rec.log)
+        rec.execute(sim, m.arm, m.times - m.times[0], m.q, m.gripper)
     return rec.demonstration(sim, demo_id, kinematics, is_correction=is_correction), steps
 
 
@@ -198,8 +203,7 @@ def record_demonstration_set(out_dir, seed: int = 0, corrections: bool = True, o
                     if corr:   # the failed attempt, recorded with the correction (as lfd record --correction-after)
                         recording = DemonstrationRecording(sim)
                         for m in table_assembly_motions(sim, s + 5000, variant="nominal_grasp", kinematics=kin):
-                            recording.arm(sim, m.arm)
-                            sim.execute(m.arm, m.times - m.times[0], m.q, m.gripper, on_step=recording.log)
+                            recording.execute(sim, m.arm, m.times - m.times[0], m.q, m.gripper)
                         recording.idle(sim, 0.3)
                     demo, _ = record_teacher_demonstration(sim, demo_id, s, kin, from_current_state=corr,
                                                            is_correction=corr, recording=recording)
@@ -533,9 +537,8 @@ def live_correction(model, configuration: dict, demo_id: str, seed: int, kinemat
         class RecordedRobot(SimRobot):
             def execute_plan(self, arm, plan, cancel):
                 jp = joint_plan(self.kinematics, arm, plan, self.sim.arm_positions(arm))
-                recording.arm(self.sim, arm)
-                done = self.sim.execute(arm, jp.times, jp.positions, jp.grippers, stop_event=cancel, settle=0.3,
-                                        on_step=recording.log)
+                done = recording.execute(self.sim, arm, jp.times, jp.positions, jp.grippers, stop_event=cancel,
+                                         settle=0.3)
                 return (True, "") if done else (False, "interrupted")
 
         robot = RecordedRobot(sim, kin, model.demonstrations[0].object_ids, use_fiducials=use_fiducials)

@@ -21,7 +21,12 @@ class _SlowToRegister:
         self._ready, self._taken = threading.Event(), threading.Event()
 
     def __getattr__(self, name):
-        return getattr(self._handle, name)
+        attr = getattr(self._handle, name)
+        if name in ("send_goal_request", "send_result_request"):
+            return self._slow(attr)
+        if name in ("take_goal_response", "take_result_response"):
+            return self._took(attr)
+        return attr
 
     def __enter__(self):
         return self._handle.__enter__()
@@ -51,22 +56,6 @@ class _SlowToRegister:
                 self._taken.wait(1.0)
             return sequence_number
         return sent_then_held
-
-    @property
-    def take_goal_response(self):
-        return self._took(self._handle.take_goal_response)
-
-    @property
-    def take_result_response(self):
-        return self._took(self._handle.take_result_response)
-
-    @property
-    def send_goal_request(self):
-        return self._slow(self._handle.send_goal_request)
-
-    @property
-    def send_result_request(self):
-        return self._slow(self._handle.send_result_request)
 
 
 def _goal_and_result(ros_context, make_client) -> tuple[bool, bool]:
